@@ -20,6 +20,7 @@ from .pbvs import PBVS
 from .proposed import PartiallyDecoupledIBVS
 from .limits import StepLimits, Thresholds, limit_step
 from .rotation import theta_u
+from . import kernels
 
 __all__ = [
     "PartiallyDecoupledIBVS",
@@ -27,6 +28,7 @@ __all__ = [
     "HybridVS",
     "PBVS",
     "theta_u",
+    "kernels",
     "ServoLaw",
     "StepResult",
     "StepDiagnostics",

@@ -11,20 +11,22 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from ..features import FeatureError, FeatureSet
 from .depth import DepthEstimate
 from .errors import ServoInputError
+from .kernels import JIT
 from .limits import StepLimits, Thresholds, limit_step
 
 __all__ = ["ServoInputError", "MatrixReport", "StepDiagnostics", "StepResult", "ServoLaw", "pinv_checked", "pinv_columns3"]
 
 
-@dataclass(frozen=True)
-class MatrixReport:
-    """Rank and 2-norm condition number of a pseudo-inverted matrix."""
+class MatrixReport(NamedTuple):
+    """Rank and 2-norm condition number of a pseudo-inverted matrix (a named tuple: one is
+    made per matrix per step, and a tuple costs a fifth of a frozen dataclass)."""
 
     shape: tuple[int, int]
     rank: int
@@ -101,6 +103,11 @@ class ServoLaw(ABC):
     name: str = "law"
     needs_lines: bool = False
     uses_depth: bool = True  # False: the law ignores any DepthEstimate (and does not check it)
+    #: ``"auto"``: the compiled kernel (``control.kernels``) where the law has one and numba
+    #: is installed, else the NumPy reference; ``"kernel"``: the kernel even as plain Python
+    #: (tests); ``"reference"``: always the NumPy reference. Both give the same step (tested);
+    #: the kernel hands ill-conditioned matrices and bad input to the reference path.
+    engine: str = "auto"
 
     def __init__(
         self,
@@ -146,8 +153,33 @@ class ServoLaw(ABC):
     def reset(self) -> None:
         """Forget any state carried between steps (call at the start of a new servo run)."""
 
+    def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
+        """The compiled step, or None to take the reference path (no kernel, or a case the
+        kernel hands over: ill-conditioned matrices, bad input that must raise)."""
+        return None
+
     def step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:
         """One control step. Raises :class:`ServoInputError` (no motion) on bad input."""
+        engine = self.engine
+        if engine == "kernel" or (engine == "auto" and JIT):
+            res = self._fast_step(current, desired, depth)
+            if res is not None:
+                return res
+        elif engine not in ("auto", "reference"):
+            raise ValueError(f"{self.name}: engine must be 'auto', 'kernel' or 'reference', got {engine!r}")
+        return self._reference_step(current, desired, depth)
+
+    def _finish(self, twist: np.ndarray, scale: float, converged: bool, diag: StepDiagnostics) -> StepResult:
+        """Wrap a kernel's limited twist like :meth:`_reference_step` does."""
+        if converged:
+            return StepResult(twist=twist, diagnostics=diag, converged=True)
+        diag.limited, diag.limit_scale = scale < 1.0, scale
+        if scale < 1.0:
+            diag.notes.append(f"step scaled by {scale:.3f} to respect the per-axis limits")
+        return StepResult(twist=twist, diagnostics=diag, converged=False)
+
+    def _reference_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:
+        """The NumPy step: validate, :meth:`_command`, convergence, limits."""
         self.validate(current, desired, depth)
         err = current.error(desired)
         diag = StepDiagnostics(errors=err.max_abs())

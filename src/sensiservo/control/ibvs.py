@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..features import FeatureError, FeatureSet, point_L
-from .base import ServoLaw, StepDiagnostics, pinv_checked
+from . import kernels
+from .base import MatrixReport, ServoLaw, StepDiagnostics, StepResult, pinv_checked
 from .depth import DepthEstimate
 from .limits import StepLimits, Thresholds
 
@@ -27,6 +28,31 @@ class ClassicalIBVS(ServoLaw):
     def __init__(self, gain_rotation: float = 0.6, gain_translation: float = 0.5, thresholds: Thresholds | None = None, limits: StepLimits | None = StepLimits()):
         super().__init__(gain_rotation, gain_translation, thresholds, limits)
         self.gains = np.array([gain_translation] * 3 + [gain_rotation] * 3)
+
+    def kernel_params(self) -> tuple[np.ndarray, float, float, float, float]:
+        """``(gains, max_t, max_r, point threshold, max_cond)`` for :func:`kernels.ibvs_step`."""
+        lim = self.limits
+        return (self.gains, np.inf if lim is None else lim.max_translation_m, np.inf if lim is None else lim.max_rotation_rad, self.thresholds.point, 1e6)
+
+    def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
+        n = current.n_points
+        if depth is None or n < 4 or (n, current.n_lines, current.areas) != (desired.n_points, desired.n_lines, desired.areas) or len(depth.points) != n:
+            return None
+        out = np.empty(kernels.I_OUT)
+        kernels.ibvs_step(current.points, desired.points, depth.points, *self.kernel_params(), out)
+        if out[kernels.I_STATUS] != kernels.STATUS_OK:
+            return None  # SVD path: ill-conditioned (or rank-deficient: it raises), or bad depths
+        return self._result_from_kernel(out, n, current, desired)
+
+    def _result_from_kernel(self, out: np.ndarray, n: int, current: FeatureSet, desired: FeatureSet) -> StepResult:
+        K = kernels
+        e_point = float(out[K.I_EPOINT])
+        errors = {"point": e_point, "angle": 0.0, "rho": 0.0, "area": 0.0}
+        if current.n_lines or current.areas:  # the other groups only when present (rare for IBVS)
+            errors = current.error(desired).max_abs()
+        diag = StepDiagnostics(errors=errors)
+        diag.matrices["L_x"] = MatrixReport((2 * n, 6), 6, float(out[K.I_COND]))
+        return self._finish(out[:6].copy(), float(out[K.I_SCALE]), bool(out[K.I_CONV]), diag)
 
     def _command(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate, err: FeatureError, diag: StepDiagnostics) -> np.ndarray:
         L = point_L(current.points[:, 0], current.points[:, 1], depth.points)

@@ -15,7 +15,8 @@ import numpy as np
 
 from ..features import FeatureSet
 from ..features.distance import distance_rows
-from .base import ServoLaw, StepDiagnostics, pinv_columns3
+from . import kernels
+from .base import MatrixReport, ServoLaw, StepDiagnostics, StepResult, pinv_columns3
 from .depth import DepthEstimate
 from .errors import ServoInputError
 from .limits import StepLimits, Thresholds
@@ -157,6 +158,72 @@ class PartiallyDecoupledIBVS(ServoLaw):
         self.monitor_limit = monitor_limit
         self.area_rotation_sign = float(area_rotation_sign)
         self.use_lambda_theta = bool(use_lambda_theta)
+
+    def kernel_params(self) -> np.ndarray:
+        """The parameter vector of :func:`kernels.proposed_step` (``kernels.K_*``)."""
+        inf = np.inf
+        t, lim = self.thresholds, self.limits
+        return np.array([
+            self.gain_rotation, self.gain_translation,
+            inf if self.monitor_limit is None else self.monitor_limit, self.area_rotation_sign,
+            inf if lim is None else lim.max_translation_m, inf if lim is None else lim.max_rotation_rad,
+            t.angle, t.point, t.area, 1e6,  # max_cond: pinv_columns3's
+        ])
+
+    _areas_cache: dict = {}
+
+    @staticmethod
+    def areas_array(areas: tuple) -> np.ndarray:
+        """``FeatureSet.areas`` as the kernels' ``(k, 3)`` int64 array (cached per structure)."""
+        a = PartiallyDecoupledIBVS._areas_cache.get(areas)
+        if a is None:
+            a = np.array(areas, dtype=np.int64).reshape(-1, 3)
+            PartiallyDecoupledIBVS._areas_cache[areas] = a
+        return a
+
+    def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
+        n, m, areas = current.n_points, current.n_lines, current.areas
+        if (
+            self.use_lambda_theta
+            or depth is None
+            or (n, m, areas) != (desired.n_points, desired.n_lines, desired.areas)
+            or n < 4
+            or m < 3
+            or len(depth.points) != n
+            or len(depth.lines_z0) != m
+        ):
+            return None  # the reference path computes it, or raises the explicit error
+        out = np.empty(kernels.P_OUT)
+        sw = np.empty(len(areas))
+        kernels.proposed_step(
+            current.points, current.lines, desired.points, desired.lines, desired.area_values(),
+            depth.points, depth.lines_z0, self.areas_array(areas), self.kernel_params(), out, sw,
+        )
+        if out[kernels.P_STATUS] != kernels.STATUS_OK:
+            return None
+        return self._result_from_kernel(out, sw, n, m, len(areas))
+
+    def _result_from_kernel(self, out: np.ndarray, sw: np.ndarray, n: int, m: int, k: int) -> StepResult:
+        """A :class:`StepResult` with the reference's diagnostics from a kernel output row.
+
+        ``out`` must be fresh for this step: the twist and the parts are views into it."""
+        K = kernels
+        o = out.tolist()
+        diag = StepDiagnostics(errors={"point": o[K.P_EPOINT], "angle": o[K.P_EANGLE], "rho": o[K.P_ERHO], "area": o[K.P_EAREA]})
+        diag.matrices = {
+            "L_lw": MatrixReport((m, 3), 3, o[K.P_COND]),
+            "L_xv": MatrixReport((2 * n, 3), 3, o[K.P_COND + 1]),
+            "L_xsv": MatrixReport((2 * n + k, 3), 3, o[K.P_COND + 2]),
+        }
+        gain_w = o[K.P_GAIN]
+        diag.gain_rotation = gain_w
+        if gain_w < self.gain_rotation:
+            diag.monitor.append(
+                f"|v_caw| = {1e3 * o[K.P_NCAW]:.1f} mm > {1e3 * self.monitor_limit:.1f} mm: "
+                f"lambda_w T_c reduced from {self.gain_rotation:.3g} to {gain_w:.3g}"
+            )
+        diag.parts = {"w": out[K.P_W : K.P_W + 3], "v_cap": out[K.P_VCAP : K.P_VCAP + 3], "v_caw": out[K.P_VCAW : K.P_VCAW + 3], "S_w": sw}
+        return self._finish(out[:6], o[K.P_SCALE], o[K.P_CONV] != 0.0, diag)
 
     def validate(self, current, desired, depth) -> None:
         super().validate(current, desired, depth)

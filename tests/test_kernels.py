@@ -1,0 +1,230 @@
+"""The compiled steps (control.kernels) against the NumPy reference laws and LAPACK.
+
+The reference laws are themselves checked against finite differences of the true projection
+(test_proposed.py, which now runs the kernel path by default); here the kernels must give
+the reference's step to rounding, hand ill-conditioned cases to the SVD path, and compute a
+batch scene by scene exactly as single steps.
+"""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from groundtruth import project, random_rectangle, rectangle_truth
+
+from sensiservo.control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, StepLimits, Thresholds, kernels
+from sensiservo.control.base import pinv_checked
+from sensiservo.features import RECTANGLE_AREAS_ALL, FeatureSet
+
+ATOL = 1e-12
+
+
+def scene(rng, depth_error=0.2):
+    """A random rectangle view (current), a desired view, and perturbed depth estimates."""
+    C = random_rectangle(rng)
+    Cd = random_rectangle(rng, tilt_deg=(0.0, 5.0), dist=(0.45, 0.5), centre=0.02)
+    zp, z0 = rectangle_truth(C)[:2]
+    k = rng.uniform(1 - depth_error, 1 + depth_error, 2)
+    return FeatureSet.from_corners(project(C)), FeatureSet.from_corners(project(Cd)), DepthEstimate(zp * k[0], z0 * k[1])
+
+
+def both(law, cur, des, dep):
+    law.engine = "reference"
+    ref = law.step(cur, des, dep)
+    law.engine = "kernel"
+    fast = law.step(cur, des, dep)
+    return ref, fast
+
+
+def assert_same_step(ref, fast):
+    np.testing.assert_allclose(fast.twist, ref.twist, atol=ATOL, rtol=0)
+    assert fast.converged == ref.converged
+    dr, df = ref.diagnostics, fast.diagnostics
+    assert set(df.parts) == set(dr.parts)
+    for k in dr.parts:
+        np.testing.assert_allclose(df.parts[k], dr.parts[k], atol=ATOL, rtol=0, err_msg=k)
+    assert set(df.matrices) == set(dr.matrices)
+    for k, m in dr.matrices.items():
+        assert df.matrices[k].shape == m.shape and df.matrices[k].rank == m.rank
+        assert df.matrices[k].cond == pytest.approx(m.cond, rel=1e-9)
+    for k, v in dr.errors.items():
+        assert df.errors[k] == pytest.approx(v, abs=1e-15)
+    assert df.gain_rotation == pytest.approx(dr.gain_rotation, rel=1e-12) if dr.gain_rotation is not None else df.gain_rotation is None
+    assert df.monitor == dr.monitor and df.notes == dr.notes
+    assert df.limited == dr.limited and df.limit_scale == pytest.approx(dr.limit_scale, rel=1e-12)
+
+
+def test_sym_eig_matches_lapack(rng):
+    for n in (3, 6):
+        for _ in range(200):
+            A = rng.normal(size=(2 * n, n)) * rng.uniform(0.01, 10, n)
+            G = A.T @ A
+            V, lam = np.empty((n, n)), np.empty(n)
+            kernels.sym_eig(G.copy(), V, lam)
+            np.testing.assert_allclose(lam, np.linalg.eigvalsh(G), rtol=1e-11, atol=1e-13 * lam.max())
+            np.testing.assert_allclose(V @ np.diag(lam) @ V.T, G, atol=1e-12 * lam.max())
+            np.testing.assert_allclose(V.T @ V, np.eye(n), atol=1e-13)
+
+
+def test_closed_form_solve_agrees_with_svd(rng):
+    """``(A^T A)^-1 A^T b`` through Jacobi = SVD pseudo-inverse where cond(A) <= max_cond, and
+    the kernel refuses (-1: the SVD path) above it and for rank-deficient A."""
+    for n in (3, 6):
+        for cond in (1.0, 1e2, 1e4, 1e5):
+            for _ in range(20):
+                U, _ = np.linalg.qr(rng.normal(size=(2 * n, n)))
+                W, _ = np.linalg.qr(rng.normal(size=(n, n)))
+                s = np.geomspace(1.0, 1.0 / cond, n)
+                A = (U * s) @ W.T
+                b = rng.normal(size=2 * n)
+                x, V, lam = np.empty(n), np.empty((n, n)), np.empty(n)
+                c = kernels._gram_solve(A.T @ A, A.T @ b, x, 1e6, V, lam)
+                Ap, rep = pinv_checked(A, "A", n)
+                assert c == pytest.approx(rep.cond, rel=1e-6)
+                # forming A^T A costs cond^2 eps relative accuracy, the reason for max_cond
+                np.testing.assert_allclose(x, Ap @ b, atol=max(1e-13, 1e-15 * cond**2) * np.linalg.norm(Ap @ b))
+        A = rng.normal(size=(2 * n, n))
+        A[:, -1] = A[:, 0] * (1 + 1e-8)  # cond ~ 1e8
+        assert kernels._gram_solve(A.T @ A, A.T @ b, x, 1e6, V, lam) == -1.0
+        A[:, -1] = A[:, 0]
+        assert kernels._gram_solve(A.T @ A, A.T @ b, x, 1e6, V, lam) == -1.0
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},  # the paper's law: monitor, limits, paper thresholds
+        {"monitor_limit": None, "limits": None},
+        {"monitor_limit": 0.002},  # the monitor acts on most steps
+        {"area_rotation_sign": -1.0, "gain_rotation": 0.3, "gain_translation": 0.9},
+        {"limits": StepLimits(np.radians(0.5), 0.005)},  # the limits act on most steps
+    ],
+)
+def test_proposed_kernel_equals_reference(rng, kw):
+    law = PartiallyDecoupledIBVS(**kw)
+    monitored = limited = 0
+    for _ in range(150):
+        cur, des, dep = scene(rng)
+        ref, fast = both(law, cur, des, dep)
+        assert_same_step(ref, fast)
+        monitored += bool(ref.diagnostics.monitor)
+        limited += ref.diagnostics.limited
+    if kw.get("monitor_limit") == 0.002:
+        assert monitored > 100
+    if "limits" in kw and kw["limits"] is not None:
+        assert limited > 100
+
+
+def test_proposed_kernel_all_four_areas_and_converged(rng):
+    law = PartiallyDecoupledIBVS()
+    for _ in range(50):
+        C = random_rectangle(rng)
+        cur = FeatureSet.from_corners(project(C), areas=RECTANGLE_AREAS_ALL)
+        dep = DepthEstimate(*rectangle_truth(C)[:2])
+        des = FeatureSet.from_corners(project(C) + rng.normal(0, 1e-3, (4, 2)), areas=RECTANGLE_AREAS_ALL)
+        ref, fast = both(law, cur, des, dep)
+        assert ref.diagnostics.parts["S_w"].shape == (4,)
+        assert_same_step(ref, fast)
+    ref, fast = both(law, cur, cur, dep)  # at the goal: converged, zero twist
+    assert ref.converged and fast.converged and not fast.twist.any()
+    assert_same_step(ref, fast)
+
+
+def test_ibvs_kernel_equals_reference(rng):
+    for limits in (StepLimits(), None):
+        law = ClassicalIBVS(limits=limits)
+        for _ in range(150):
+            cur, des, dep = scene(rng)
+            assert_same_step(*both(law, cur, des, dep))
+            pts = FeatureSet(points=cur.points)  # points only, as ViSP's 4-point IBVS
+            assert_same_step(*both(law, pts, FeatureSet(points=des.points), DepthEstimate(dep.points)))
+
+
+def test_ill_conditioned_goes_to_svd_path(rng):
+    """Nearly parallel lines: L_lw has cond ~1e7 > max_cond; the kernel declines and the law's
+    answer is the reference SVD path's; exactly parallel ones raise (rank 2) on either engine."""
+    cur, des, dep = scene(rng)
+    law = PartiallyDecoupledIBVS()
+    for eps, cond in ((1e-7, 1e6), (0.0, None)):
+        th = np.arange(4) * eps
+        fs = FeatureSet(points=cur.points, lines=np.column_stack([[0.1, 0.2, 0.3, 0.4], th]), areas=cur.areas)
+        out, sw = np.empty(kernels.P_OUT), np.empty(1)
+        kernels.proposed_step(fs.points, fs.lines, des.points, des.lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(fs.areas), law.kernel_params(), out, sw)
+        assert out[kernels.P_STATUS] == kernels.STATUS_ILL
+        if cond is None:
+            for engine in ("kernel", "reference"):
+                law.engine = engine
+                with pytest.raises(ServoInputError, match="rank 2"):
+                    law.step(fs, des, dep)
+            continue
+        ref, fast = both(law, fs, des, dep)
+        assert ref.diagnostics.matrices["L_lw"].cond > cond
+        assert np.array_equal(ref.twist, fast.twist) and fast.diagnostics.matrices == ref.diagnostics.matrices
+
+
+def test_bad_depth_raises_like_reference(rng):
+    cur, des, dep = scene(rng)
+    for bad in (np.nan, 0.0, -0.5, np.inf):
+        z = dep.points.copy()
+        z[2] = bad
+        for law in (PartiallyDecoupledIBVS(), ClassicalIBVS()):
+            law.engine = "kernel"
+            with pytest.raises(ServoInputError, match="finite and > 0"):
+                law.step(cur, des, DepthEstimate(z, dep.lines_z0))
+
+
+def test_engine_name_checked():
+    law = PartiallyDecoupledIBVS()
+    law.engine = "fast"
+    with pytest.raises(ValueError, match="engine"):
+        law.step(FeatureSet(), FeatureSet())
+
+
+def test_batch_is_bit_equal_to_single_steps(rng):
+    N = 64
+    law = PartiallyDecoupledIBVS(monitor_limit=0.01)
+    scenes = [scene(rng) for _ in range(N)]
+    des = scenes[0][1]
+    P = np.stack([s[0].points for s in scenes])
+    L = np.stack([s[0].lines for s in scenes])
+    Zp = np.stack([s[2].points for s in scenes])
+    Zl = np.stack([s[2].lines_z0 for s in scenes])
+    ar, prm = law.areas_array(des.areas), law.kernel_params()
+    out, sw = np.empty((N, kernels.P_OUT)), np.empty((N, 1))
+    Pd, Ld, Sd = (np.repeat(a[None], N, 0) for a in (des.points, des.lines, des.area_values()))
+    kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, out, sw)
+    o1, s1 = np.empty(kernels.P_OUT), np.empty(1)
+    for i in range(N):
+        kernels.proposed_step(P[i], L[i], des.points, des.lines, des.area_values(), Zp[i], Zl[i], ar, prm, o1, s1)
+        assert np.array_equal(out[i], o1) and np.array_equal(sw[i], s1)
+    ibvs = ClassicalIBVS()
+    outi = np.empty((N, kernels.I_OUT))
+    kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), outi)
+    for i in range(N):
+        kernels.ibvs_step(P[i], des.points, Zp[i], *ibvs.kernel_params(), o1[: kernels.I_OUT])
+        assert np.array_equal(outi[i], o1[: kernels.I_OUT])
+
+
+@pytest.mark.skipif(not kernels.JIT, reason="numba not installed: the kernels already run as Python")
+def test_plain_python_kernel_equals_compiled(rng):
+    """The fallback (same source, no numba) computes the same step."""
+    law = PartiallyDecoupledIBVS()
+    for _ in range(20):
+        cur, des, dep = scene(rng)
+        args = (cur.points, cur.lines, des.points, des.lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(cur.areas), law.kernel_params())
+        a, b = np.empty(kernels.P_OUT), np.empty(kernels.P_OUT)
+        kernels.proposed_step(*args, a, np.empty(1))
+        kernels.proposed_step.py_func(*args, b, np.empty(1))
+        np.testing.assert_allclose(a, b, atol=1e-14, rtol=0)
+
+
+def test_no_jit_environment_falls_back():
+    code = (
+        "from sensiservo.control import kernels, PartiallyDecoupledIBVS;"
+        "import sensiservo.control.base as b; print(kernels.JIT, b.JIT)"
+    )
+    env = {**os.environ, "SENSISERVO_NO_JIT": "1"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "False"]
