@@ -32,7 +32,7 @@ class ClassicalIBVS(ServoLaw):
     def kernel_params(self) -> tuple[np.ndarray, float, float, float, float]:
         """``(gains, max_t, max_r, point threshold, max_cond)`` for :func:`kernels.ibvs_step`."""
         lim = self.limits
-        return (self.gains, np.inf if lim is None else lim.max_translation_m, np.inf if lim is None else lim.max_rotation_rad, self.thresholds.point, 1e6)
+        return (self.gains, np.inf if lim is None else lim.max_translation_m, np.inf if lim is None else lim.max_rotation_rad, self.thresholds.point, kernels.MAX_COND)
 
     def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
         n = current.n_points

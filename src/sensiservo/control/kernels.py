@@ -8,9 +8,10 @@ compiled by numba when it is installed:
 - no matrix is formed: every pseudo-inverse is of a tall matrix ``A`` with full column
   rank, ``A^+ b = (A^T A)^-1 A^T b``, so only the Gram matrix ``A^T A`` (3x3 or 6x6) and
   ``A^T b`` are accumulated, feature by feature;
-- the Gram matrix is diagonalised by cyclic Jacobi (:func:`sym_eig`), which gives its
-  eigenvalues to high *relative* accuracy, hence the condition number the reference reports
-  and the rank test; a matrix whose condition exceeds ``max_cond`` (forming ``A^T A``
+- a 3x3 Gram matrix (the proposed law's L_lw, L_xv, L_xsv) is solved in closed form
+  (:func:`solve3`: eigenvalues of the characteristic cubic for the condition number, the
+  adjugate for the solve); the 6x6 one of IBVS is diagonalised by cyclic Jacobi
+  (:func:`sym_eig`). A matrix whose condition exceeds ``max_cond`` (forming ``A^T A``
   squares it) is *not* solved here: the step reports ``STATUS_ILL`` and the caller takes the
   reference SVD path (``tests/test_kernels.py`` checks both paths agree where both apply);
 - the batched kernels loop the single-scene kernel over scenes, so one scene of a batch is
@@ -38,10 +39,12 @@ __all__ = [
     "STATUS_ILL",
     "STATUS_BAD_INPUT",
     "sym_eig",
+    "solve3",
     "proposed_step",
     "proposed_step_batch",
     "ibvs_step",
     "ibvs_step_batch",
+    "MAX_COND",
     "P_OUT",
     "I_OUT",
 ]
@@ -64,6 +67,12 @@ except ImportError:  # pragma: no cover - exercised by the SENSISERVO_NO_JIT=1 t
     def _jit(f):
         return f
 
+
+# Largest condition number of A solved here through A^T A: the Gram matrix squares it, so at
+# 1e4 the result is good to ~1e-8 relative (measured, tests/test_kernels.py); above, the laws'
+# reference path (eigh of the Gram matrix up to 1e6, SVD beyond) answers. Typical values in
+# servoing are 4-12 (proposed) and 10-100 (IBVS).
+MAX_COND = 1e4
 
 STATUS_OK = 0.0  # solved here
 STATUS_ILL = 1.0  # a Gram matrix is singular or too ill-conditioned: use the SVD path
@@ -177,6 +186,59 @@ def _gram_solve(G, b, x, max_cond, V, lam):
 
 
 @_jit
+def solve3(g00, g01, g02, g11, g12, g22, b0, b1, b2, max_cond):
+    """Closed-form ``x = G^-1 b`` for a symmetric 3x3 Gram matrix ``G = A^T A`` (upper entries).
+
+    The condition number ``sqrt(lam_max / lam_min)`` of ``A``: ``lam_max`` from the trigonometric
+    solution of the characteristic cubic (Smith 1961), the two smaller eigenvalues from their
+    sum ``tr G - lam_max`` and product ``det G / lam_max``; the solve is the adjugate over the
+    determinant plus one refinement step. Returns
+    ``(x0, x1, x2, cond)``, ``cond = -1`` when ``A`` is rank-deficient or ``cond > max_cond``
+    (then use the SVD path).
+    """
+    c00 = g11 * g22 - g12 * g12  # cofactors (G symmetric: adj(G) is too)
+    c01 = g02 * g12 - g01 * g22
+    c02 = g01 * g12 - g02 * g11
+    c11 = g00 * g22 - g02 * g02
+    c12 = g01 * g02 - g00 * g12
+    c22 = g00 * g11 - g01 * g01
+    det = g00 * c00 + g01 * c01 + g02 * c02
+    tr = g00 + g11 + g22
+    q = tr / 3.0
+    a = g00 - q
+    b = g11 - q
+    c = g22 - q
+    p2 = a * a + b * b + c * c + 2.0 * (g01 * g01 + g02 * g02 + g12 * g12)
+    if p2 == 0.0:  # G = q I
+        lmax = q
+    else:
+        pp = math.sqrt(p2 / 6.0)
+        detB = (a * (b * c - g12 * g12) - g01 * (g01 * c - g12 * g02) + g02 * (g01 * g12 - b * g02)) / (pp * pp * pp)
+        lmax = q + 2.0 * pp * math.cos(math.acos(min(1.0, max(-1.0, 0.5 * detB))) / 3.0)
+    if not (det > 0.0 and lmax > 0.0):
+        return 0.0, 0.0, 0.0, -1.0
+    # the two smaller eigenvalues from their sum and product, not from the cubic's third root,
+    # which loses half the digits when they are close (acos near +-1)
+    ssum = tr - lmax
+    prod = det / lmax
+    lmin = prod / (0.5 * (ssum + math.sqrt(max(ssum * ssum - 4.0 * prod, 0.0))))
+    if not (lmin > 0.0 and lmax < max_cond * max_cond * lmin):
+        return 0.0, 0.0, 0.0, -1.0
+    x0 = (c00 * b0 + c01 * b1 + c02 * b2) / det
+    x1 = (c01 * b0 + c11 * b1 + c12 * b2) / det
+    x2 = (c02 * b0 + c12 * b1 + c22 * b2) / det
+    # one step of iterative refinement: the adjugate alone loses ~cond(G) more digits than
+    # a backward-stable solve; with it the result matches the SVD path to ~eps cond(A)^2
+    r0 = b0 - (g00 * x0 + g01 * x1 + g02 * x2)
+    r1 = b1 - (g01 * x0 + g11 * x1 + g12 * x2)
+    r2 = b2 - (g02 * x0 + g12 * x1 + g22 * x2)
+    x0 += (c00 * r0 + c01 * r1 + c02 * r2) / det
+    x1 += (c01 * r0 + c11 * r1 + c12 * r2) / det
+    x2 += (c02 * r0 + c12 * r1 + c22 * r2) / det
+    return x0, x1, x2, math.sqrt(lmax / lmin)
+
+
+@_jit
 def _wrap(a):
     """Wrap to (-pi, pi] as ``features.wrap_angle``."""
     w = (a + math.pi) % (2.0 * math.pi) - math.pi
@@ -207,13 +269,13 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
     foot-point depths; ``areas (k, 3)`` int ``(point, line_a, line_b)``; ``prm``: see ``K_*``;
     ``sw (k,)`` receives every area's ``S_w`` (eq. 26).
     Same mathematics as :meth:`PartiallyDecoupledIBVS._command` with ``use_lambda_theta=False``
-    (``lambda_theta = 0`` in the distance rows, eq. 16 corrected).
+    (``lambda_theta = 0`` in the distance rows, eq. 16 corrected). Every Gram matrix is held in
+    six scalars and solved by :func:`solve3`: no array is allocated per step but the area rows.
     """
     n = P.shape[0]
     m = L.shape[0]
     k_areas = areas.shape[0]
     gain_w = prm[K_GAIN_W]
-    gain_v = prm[K_GAIN_V]
     max_cond = prm[K_MAX_COND]
     for i in range(P_OUT):
         out[i] = 0.0
@@ -225,19 +287,14 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
         if not (Zl[j] > 0.0 and Zl[j] < math.inf):
             out[P_STATUS] = STATUS_BAD_INPUT
             return
-    G = np.zeros((3, 3))
-    V = np.empty((3, 3))
-    lam = np.empty(3)
-    b = np.zeros(3)
-    w = np.zeros(3)
 
     # -- errors (FeatureSet.error) and orientation, eqs. (19)-(22): w = -g L_lw^+ dtheta
     e_angle = 0.0
     e_rho = 0.0
+    g00 = g01 = g02 = g11 = g12 = 0.0
+    b0 = b1 = b2 = 0.0
     for j in range(m):
         rho = L[j, 0]
-        c = math.cos(L[j, 1])
-        s = math.sin(L[j, 1])
         dth = _wrap(L[j, 1] - Ld[j, 1])
         if abs(dth) > 0.5 * math.pi:  # undirected lines (features.line_difference)
             drho = rho + Ld[j, 0]
@@ -246,31 +303,27 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
             drho = rho - Ld[j, 0]
         e_angle = max(e_angle, abs(dth))
         e_rho = max(e_rho, abs(drho))
-        r0 = -rho * c
-        r1 = -rho * s
+        r0 = -rho * math.cos(L[j, 1])  # row of L_lw (eq. 19): [r0, r1, -1]
+        r1 = -rho * math.sin(L[j, 1])
         tgt = -gain_w * dth
-        G[0, 0] += r0 * r0
-        G[0, 1] += r0 * r1
-        G[0, 2] -= r0
-        G[1, 1] += r1 * r1
-        G[1, 2] -= r1
-        G[2, 2] += 1.0
-        b[0] += r0 * tgt
-        b[1] += r1 * tgt
-        b[2] -= tgt
-    G[1, 0] = G[0, 1]
-    G[2, 0] = G[0, 2]
-    G[2, 1] = G[1, 2]
-    cond = _gram_solve(G, b, w, max_cond, V, lam)
+        g00 += r0 * r0
+        g01 += r0 * r1
+        g02 -= r0
+        g11 += r1 * r1
+        g12 -= r1
+        b0 += r0 * tgt
+        b1 += r1 * tgt
+        b2 -= tgt
+    w0, w1, w2, cond = solve3(g00, g01, g02, g11, g12, float(m), b0, b1, b2, max_cond)
     if cond < 0.0:
         out[P_STATUS] = STATUS_ILL
         return
     out[P_COND] = cond
 
     # -- compensation, eqs. (23)-(25): v_caw = -L_xv^+ L_xw w; and the position Gram (28)
-    Gxv = np.zeros((3, 3))
-    bw = np.zeros(3)  # L_xv^T (L_xw w)
-    be = np.zeros(3)  # L_xv^T e_points
+    g00 = g02 = g12 = g22 = 0.0  # L_xv^T L_xv: g11 = g00, g01 = 0
+    bw0 = bw1 = bw2 = 0.0  # L_xv^T (L_xw w)
+    be0 = be1 = be2 = 0.0  # L_xv^T e_points
     e_point = 0.0
     for i in range(n):
         x = P[i, 0]
@@ -279,106 +332,107 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
         ex = x - Pd[i, 0]
         ey = y - Pd[i, 1]
         e_point = max(e_point, abs(ex), abs(ey))
-        ux = x * y * w[0] - (1.0 + x * x) * w[1] + y * w[2]  # row x of L_xw w (eq. 23)
-        uy = (1.0 + y * y) * w[0] - x * y * w[1] - x * w[2]  # row y
+        ux = x * y * w0 - (1.0 + x * x) * w1 + y * w2  # row x of L_xw w (eq. 23)
+        uy = (1.0 + y * y) * w0 - x * y * w1 - x * w2  # row y
         # rows of L_xv (eq. 25): [-iz, 0, x iz] and [0, -iz, y iz]
-        bw[0] -= iz * ux
-        bw[1] -= iz * uy
-        bw[2] += iz * (x * ux + y * uy)
-        be[0] -= iz * ex
-        be[1] -= iz * ey
-        be[2] += iz * (x * ex + y * ey)
+        bw0 -= iz * ux
+        bw1 -= iz * uy
+        bw2 += iz * (x * ux + y * uy)
+        be0 -= iz * ex
+        be1 -= iz * ey
+        be2 += iz * (x * ex + y * ey)
         iz2 = iz * iz
-        Gxv[0, 0] += iz2
-        Gxv[1, 1] += iz2
-        Gxv[0, 2] -= iz2 * x
-        Gxv[1, 2] -= iz2 * y
-        Gxv[2, 2] += iz2 * (x * x + y * y)
-    Gxv[2, 0] = Gxv[0, 2]
-    Gxv[2, 1] = Gxv[1, 2]
-    Gxsv = Gxv.copy()
-    G[:, :] = Gxv
-    v_caw = np.zeros(3)
-    cond = _gram_solve(G, bw, v_caw, max_cond, V, lam)
+        g00 += iz2
+        g02 -= iz2 * x
+        g12 -= iz2 * y
+        g22 += iz2 * (x * x + y * y)
+    c0, c1, c2, cond = solve3(g00, 0.0, g02, g00, g12, g22, bw0, bw1, bw2, max_cond)
     if cond < 0.0:
         out[P_STATUS] = STATUS_ILL
         return
     out[P_COND + 1] = cond
-    for i in range(3):
-        v_caw[i] = -v_caw[i]
+    vc0, vc1, vc2 = -c0, -c1, -c2
 
     # -- area rows, eqs. (16)-(18) with lambda_theta = 0: L_s = L_d1 d2 + L_d2 d1
-    Ls = np.zeros((k_areas, 5))  # columns vx, vy, vz, wx, wy (the wz entry is exactly 0)
+    Ls = np.empty((k_areas, 6))  # columns vx, vy, vz, wx, wy and the area error (wz entry is exactly 0)
+    h00, h01, h02, h11, h12, h22 = g00, 0.0, g02, g00, g12, g22  # L_xsv^T L_xsv, eq. (28)
     e_area = 0.0
-    eS = np.empty(k_areas)
     for a in range(k_areas):
         ip = areas[a, 0]
         x = P[ip, 0]
         y = P[ip, 1]
-        z = Zp[ip]
-        d = np.empty(2)
-        row = np.empty((2, 5))
+        iz = 1.0 / Zp[ip]
+        d0 = 0.0
         for h in range(2):
             jl = areas[a, 1 + h]
             rho = L[jl, 0]
             c = math.cos(L[jl, 1])
             s = math.sin(L[jl, 1])
-            z0 = Zl[jl]
-            d[h] = rho - x * c - y * s  # eq. (13)
+            iz0 = 1.0 / Zl[jl]
+            d = rho - x * c - y * s  # eq. (13)
             kk = x * s - y * c
-            aa = 1.0 / z - 1.0 / z0
-            row[h, 0] = aa * c
-            row[h, 1] = aa * s
-            row[h, 2] = rho / z0 - (x * c + y * s) / z
-            row[h, 3] = (1.0 + rho * rho) * s - x * y * c - (1.0 + y * y) * s - rho * c * kk
-            row[h, 4] = -(1.0 + rho * rho) * c + (1.0 + x * x) * c + x * y * s - rho * s * kk
-        for q in range(5):
-            Ls[a, q] = row[0, q] * d[1] + row[1, q] * d[0]
-        eS[a] = d[0] * d[1] - Sd[a]
-        e_area = max(e_area, abs(eS[a]))
-        for p in range(3):
-            for q in range(3):
-                Gxsv[p, q] += Ls[a, p] * Ls[a, q]
+            aa = iz - iz0
+            r0 = aa * c
+            r1 = aa * s
+            r2 = rho * iz0 - (x * c + y * s) * iz
+            r3 = (1.0 + rho * rho) * s - x * y * c - (1.0 + y * y) * s - rho * c * kk
+            r4 = -(1.0 + rho * rho) * c + (1.0 + x * x) * c + x * y * s - rho * s * kk
+            if h == 0:
+                d0 = d
+                Ls[a, 0], Ls[a, 1], Ls[a, 2], Ls[a, 3], Ls[a, 4] = r0, r1, r2, r3, r4
+            else:
+                # eq. (18): L_s = L_d1 d2 + L_d2 d1 (L_d1 was stored for h = 0)
+                Ls[a, 0] = Ls[a, 0] * d + r0 * d0
+                Ls[a, 1] = Ls[a, 1] * d + r1 * d0
+                Ls[a, 2] = Ls[a, 2] * d + r2 * d0
+                Ls[a, 3] = Ls[a, 3] * d + r3 * d0
+                Ls[a, 4] = Ls[a, 4] * d + r4 * d0
+                Ls[a, 5] = d0 * d - Sd[a]
+        e_area = max(e_area, abs(Ls[a, 5]))
+        h00 += Ls[a, 0] * Ls[a, 0]
+        h01 += Ls[a, 0] * Ls[a, 1]
+        h02 += Ls[a, 0] * Ls[a, 2]
+        h11 += Ls[a, 1] * Ls[a, 1]
+        h12 += Ls[a, 1] * Ls[a, 2]
+        h22 += Ls[a, 2] * Ls[a, 2]
     out[P_EPOINT] = e_point
     out[P_EANGLE] = e_angle
     out[P_ERHO] = e_rho
     out[P_EAREA] = e_area
 
     # -- the monitor (§III-C): |v_caw| above the limit -> scale the rotation gain
-    n_caw = math.sqrt(v_caw[0] * v_caw[0] + v_caw[1] * v_caw[1] + v_caw[2] * v_caw[2])
+    n_caw = math.sqrt(vc0 * vc0 + vc1 * vc1 + vc2 * vc2)
     out[P_NCAW] = n_caw
     gain_eff = gain_w
     if n_caw > prm[K_MONITOR]:
         alpha = prm[K_MONITOR] / n_caw
-        for i in range(3):
-            w[i] *= alpha
-            v_caw[i] *= alpha
+        w0, w1, w2 = alpha * w0, alpha * w1, alpha * w2
+        vc0, vc1, vc2 = alpha * vc0, alpha * vc1, alpha * vc2
         gain_eff *= alpha
     out[P_GAIN] = gain_eff
 
     # -- position, eqs. (26)-(28): v_cap = -g L_xsv^+ [dx; dS + sign S_w]
-    bsv = be.copy()
     for a in range(k_areas):
-        S_w = Ls[a, 3] * w[0] + Ls[a, 4] * w[1]  # eq. (26)
+        S_w = Ls[a, 3] * w0 + Ls[a, 4] * w1  # eq. (26)
         sw[a] = S_w
         if a == 0:
             out[P_SW] = S_w
-        ea = eS[a] + prm[K_SIGN] * S_w
-        for p in range(3):
-            bsv[p] += Ls[a, p] * ea
-    v_cap = np.zeros(3)
-    cond = _gram_solve(Gxsv, bsv, v_cap, max_cond, V, lam)
+        ea = Ls[a, 5] + prm[K_SIGN] * S_w
+        be0 += Ls[a, 0] * ea
+        be1 += Ls[a, 1] * ea
+        be2 += Ls[a, 2] * ea
+    p0, p1, p2, cond = solve3(h00, h01, h02, h11, h12, h22, be0, be1, be2, max_cond)
     if cond < 0.0:
         out[P_STATUS] = STATUS_ILL
         return
     out[P_COND + 2] = cond
-    for i in range(3):
-        v_cap[i] *= -gain_v
-        out[P_W + i] = w[i]
-        out[P_VCAW + i] = v_caw[i]
-        out[P_VCAP + i] = v_cap[i]
-        out[P_TWIST + i] = v_cap[i] + v_caw[i]  # eq. (29)
-        out[P_TWIST + 3 + i] = w[i]
+    gv = -prm[K_GAIN_V]
+    p0, p1, p2 = gv * p0, gv * p1, gv * p2
+    out[P_W], out[P_W + 1], out[P_W + 2] = w0, w1, w2
+    out[P_VCAW], out[P_VCAW + 1], out[P_VCAW + 2] = vc0, vc1, vc2
+    out[P_VCAP], out[P_VCAP + 1], out[P_VCAP + 2] = p0, p1, p2
+    out[P_TWIST], out[P_TWIST + 1], out[P_TWIST + 2] = p0 + vc0, p1 + vc1, p2 + vc2  # eq. (29)
+    out[P_TWIST + 3], out[P_TWIST + 4], out[P_TWIST + 5] = w0, w1, w2
     for i in range(6):
         if not (abs(out[P_TWIST + i]) < math.inf):
             out[P_STATUS] = STATUS_BAD_INPUT

@@ -167,7 +167,7 @@ class PartiallyDecoupledIBVS(ServoLaw):
             self.gain_rotation, self.gain_translation,
             inf if self.monitor_limit is None else self.monitor_limit, self.area_rotation_sign,
             inf if lim is None else lim.max_translation_m, inf if lim is None else lim.max_rotation_rad,
-            t.angle, t.point, t.area, 1e6,  # max_cond: pinv_columns3's
+            t.angle, t.point, t.area, kernels.MAX_COND,
         ])
 
     _areas_cache: dict = {}

@@ -1,0 +1,459 @@
+"""The feature-level closed loop for N scenes at once: the batched engine of campaigns.
+
+:func:`run_batch` runs what :func:`~sensiservo.sim.loop.run_loop` runs with an
+:class:`~sensiservo.sim.loop.ExactSensor`, an :class:`~sensiservo.sim.loop.IdealMover` and a
+:class:`~sensiservo.control.TriangulationDepthEstimator` -- the active step, the servo steps,
+the prediction gate, every stop reason -- for N scenes in arrays of shape ``(N, ...)``, and
+gives each scene the same result as the single-scene loop (to rounding; tested on whole
+trajectories and on campaign rows). Each scene may have its own initial pose, noise stream
+(its own seeded generator, drawn in the single loop's order), believed intrinsics and
+hand-eye error, so a campaign's trials map one-to-one onto scenes.
+
+Where the time goes is batched: one OpenCV call projects every scene's corners, the servo
+laws run as one compiled loop over scenes (:mod:`~sensiservo.control.kernels`), the depth
+estimator's window algebra is stacked over scenes with equal window sizes (the same array
+shapes, hence the same LAPACK calls, as the single-scene estimator). Scenes that stop drop
+out of the arrays. A scene whose step the kernel hands back (ill-conditioned matrix, bad
+depth) takes the reference law for that step, as a single step would.
+
+Supported: the ``proposed`` and ``ibvs`` laws (the ones with compiled kernels), the
+triangulation depth estimator (optionally scaled, as :class:`ScaledDepthEstimator`).
+Anything else raises ``ValueError`` and campaigns run those trials one by one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from spatialmath import SE3
+
+from ..control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, ServoLaw, TriangulationDepthEstimator, kernels
+from ..control.depth import DepthReport, line_depths
+from ..features import FeatureSet
+from ..features.geometry import line_through, point_line_distance
+from ..vision import Camera
+from .loop import PAPER_ACTIVE_STEP_MM
+from .scene import RectangleTarget
+
+__all__ = ["BATCH_METHODS", "BatchResult", "run_batch", "se3_exp", "se3_matrices"]
+
+BATCH_METHODS = ("proposed", "ibvs")
+_EPS20 = 20 * np.finfo(float).eps  # spatialmath's iszerovec tolerance
+
+
+def se3_matrices(poses) -> np.ndarray:
+    """``(N, 4, 4)`` homogeneous matrices of a list of ``SE3`` (or one multi-valued ``SE3``)."""
+    return np.stack([np.asarray(T.A, dtype=float) for T in poses])
+
+
+def se3_exp(tw: np.ndarray) -> np.ndarray:
+    """``SE3.Exp`` of ``(N, 6)`` twists ``[v, w]``, as ``(N, 4, 4)``.
+
+    spatialmath's ``trexp`` (Rodrigues for R, ``V = I th + (1 - cos th) K + (th - sin th) K^2``
+    on the unit twist for t) computed for all rows at once: spatialmath has no batched exponential,
+    and one ``SE3.Exp`` per scene (~30 us) would cost more than the whole batched step.
+    ``tests/test_batch.py`` checks it against ``SE3.Exp`` row by row.
+    """
+    tw = np.asarray(tw, dtype=float)
+    v, w = tw[:, :3], tw[:, 3:]
+    nw = np.sqrt(np.einsum("ij,ij->i", w, w))
+    nv = np.sqrt(np.einsum("ij,ij->i", v, v))
+    rot = nw >= _EPS20
+    th = np.where(rot, nw, nv)
+    zero = ~rot & (nv < _EPS20)
+    th_safe = np.where(zero, 1.0, th)
+    u = tw / th_safe[:, None]  # the unit twist
+    K = np.zeros((len(tw), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -u[:, 5], u[:, 4], -u[:, 3]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = u[:, 5], -u[:, 4], u[:, 3]
+    K2 = K @ K
+    s, c = np.sin(th_safe), np.cos(th_safe)
+    eye = np.eye(3)
+    R = np.where(rot[:, None, None], eye + s[:, None, None] * K + (1.0 - c)[:, None, None] * K2, eye)
+    V = eye * th_safe[:, None, None] + (1.0 - c)[:, None, None] * K + (th_safe - s)[:, None, None] * K2
+    t = np.einsum("nij,nj->ni", V, u[:, :3])
+    T = np.zeros((len(tw), 4, 4))
+    T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
+    T[zero] = np.eye(4)
+    return T
+
+
+def _inv(T: np.ndarray) -> np.ndarray:
+    Ti = np.zeros_like(T)
+    Rt = np.swapaxes(T[:, :3, :3], 1, 2)
+    Ti[:, :3, :3] = Rt
+    Ti[:, :3, 3] = -np.einsum("nij,nj->ni", Rt, T[:, :3, 3])
+    Ti[:, 3, 3] = 1.0
+    return Ti
+
+
+@dataclass
+class BatchResult:
+    """Per scene: what :class:`~sensiservo.sim.loop.LoopResult` would say, as arrays."""
+
+    converged: np.ndarray  # (N,) bool
+    steps: np.ndarray  # (N,) servo steps executed (the active step not counted)
+    reason: list[str]  # (N,) stop reasons, the single loop's wording
+    poses: np.ndarray  # (N, 4, 4) final true camera poses in the target frame
+    min_border_px: np.ndarray  # (N,)
+    monitor_steps: np.ndarray  # (N,) steps on which the monitor reduced the rotation gain
+    moved: np.ndarray  # (N,) bool: at least one motion executed (the active step)
+    twists: list[np.ndarray] = field(default_factory=list)  # per scene, (steps, 6), if recorded
+
+    @property
+    def features_lost(self) -> np.ndarray:
+        return np.array([r.startswith("features_lost") for r in self.reason])
+
+
+class _Scenes:
+    """Per-scene sensing and estimator state, indexed by scene number."""
+
+    def __init__(self, n_scenes: int, n: int, m: int, window: int):
+        self.window = window
+        self.count = np.zeros(n_scenes, dtype=int)  # views in the triangulation window
+        self.R = np.zeros((n_scenes, window, 3, 3))
+        self.t = np.zeros((n_scenes, window, 3))
+        self.rays = np.zeros((n_scenes, window, n, 3))
+        self.normals = np.zeros((n_scenes, window, m, 3))
+        self.zp = np.full((n_scenes, n), np.nan)
+        self.z0 = np.full((n_scenes, m), np.nan)
+        self.lt = np.full((n_scenes, m), np.nan)
+
+
+def _unit_rays(points: np.ndarray) -> np.ndarray:
+    m = np.concatenate([points, np.ones(points.shape[:-1] + (1,))], axis=-1)
+    return m / np.sqrt(np.einsum("...i,...i->...", m, m))[..., None]
+
+
+def _unit_normals(lines: np.ndarray) -> np.ndarray:
+    n = np.stack([np.cos(lines[..., 1]), np.sin(lines[..., 1]), -lines[..., 0]], axis=-1)
+    return n / np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]
+
+
+def _cross(a, b):
+    from ..control.depth import _cross as cross
+
+    return cross(a, b)
+
+
+class _BatchTriangulation:
+    """:class:`TriangulationDepthEstimator` over the active scenes (same window rules, same
+    least squares). Scenes are grouped by window size so every stacked call has the shapes of
+    the single-scene estimator's."""
+
+    def __init__(self, proto: TriangulationDepthEstimator, st: _Scenes):
+        self.proto, self.st = proto, st
+
+    def update(self, idx: np.ndarray, before_p, before_l, after_p, after_l, P_after: np.ndarray, L_after: np.ndarray, motion: np.ndarray, areas) -> None:
+        st, est = self.st, self.proto
+        Rm, tm = motion[:, :3, :3], motion[:, :3, 3]
+        W = st.window
+        # the window in the new frame: R_v <- Rm^T R_v, t_v <- Rm^T (t_v - tm)
+        st.R[idx] = np.einsum("sji,svjk->svik", Rm, st.R[idx])
+        st.t[idx] = np.einsum("svj,sji->svi", st.t[idx] - tm[:, None, :], Rm)
+        join = (st.count[idx] == 0) | (np.sqrt(np.einsum("si,si->s", tm, tm)) >= est.min_translation)
+        jl = np.flatnonzero(join)  # (local rows of) the scenes whose previous view joins
+        js = idx[jl]
+        full = js[st.count[js] == W]
+        for a in (st.R, st.t, st.rays, st.normals):  # a full window drops its oldest view
+            a[full] = np.roll(a[full], -1, axis=1)
+        k = np.minimum(st.count[js], W - 1)
+        st.R[js, k] = np.swapaxes(Rm[jl], 1, 2)
+        st.t[js, k] = np.einsum("sj,sji->si", -tm[jl], Rm[jl])
+        st.rays[js, k] = _unit_rays(before_p[jl])
+        st.normals[js, k] = _unit_normals(before_l[jl])
+        st.count[js] = k + 1
+        for V in np.unique(st.count[idx]):
+            loc = np.flatnonzero(st.count[idx] == V)
+            sc = idx[loc]
+            tv = st.t[sc, :V]
+            baseline = np.sqrt(np.einsum("svi,svi->sv", tv, tv)).max(axis=1)
+            informative = baseline >= est.min_translation
+            loc, sc = loc[informative], sc[informative]
+            if len(sc) == 0:
+                continue
+            zp, okp = self._points(sc, V, after_p[loc])
+            z0, lt, okl = self._lines(sc, V, after_l[loc])
+            self._merge(sc, P_after[loc], L_after[loc], areas, zp, okp, z0, okl, lt)
+
+    def _points(self, sc, V, cur):
+        st = self.st
+        d0 = _unit_rays(cur)  # (S, n, 3)
+        D = np.einsum("svij,svnj->svni", st.R[sc, :V], st.rays[sc, :V])
+        D = np.concatenate([d0[:, None], D], axis=1)  # (S, V + 1, n, 3)
+        P = np.eye(3) - D[..., :, None] * D[..., None, :]
+        A = P.sum(axis=1)
+        b = np.einsum("svnij,svj->sni", P[:, 1:], st.t[sc, :V])
+        X = np.linalg.solve(A, b[..., None])[..., 0]
+        c = _cross(d0[:, None], D[:, 1:])
+        parallax = np.sqrt(np.einsum("svni,svni->svn", c, c)).max(axis=1)
+        return X[..., 2], parallax > self.proto.min_parallax
+
+    def _lines(self, sc, V, cur):
+        st = self.st
+        S, m = cur.shape[0], cur.shape[1]
+        Nv = np.einsum("svij,svmj->svmi", st.R[sc, :V], st.normals[sc, :V])
+        N = np.concatenate([_unit_normals(cur)[:, None], Nv], axis=1).transpose(0, 2, 1, 3)  # (S, m, V+1, 3)
+        d = np.concatenate([np.zeros((S, 1, m)), np.einsum("svmi,svi->svm", Nv, st.t[sc, :V])], axis=1).transpose(0, 2, 1)
+        U, s, Vt = np.linalg.svd(N, full_matrices=False)
+        u = Vt[..., 2, :] if Vt.shape[-2] == 3 else _cross(Vt[..., 0, :], Vt[..., 1, :])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Ub = np.einsum("smvk,smv->smk", U[..., :2], d) / s[..., :2]
+        X = np.einsum("smk,smkj->smj", Ub, Vt[..., :2, :])
+        z0, lt = line_depths(cur.reshape(-1, 2), X.reshape(-1, 3), u.reshape(-1, 3))
+        return z0.reshape(S, m), lt.reshape(S, m), s[..., 1] > self.proto.min_parallax
+
+    def _merge(self, sc, P, L, areas, zp, okp, z0, okl, lt):
+        st, est = self.st, self.proto
+        lo, hi = est.depth_range
+        okp = okp & np.isfinite(zp) & (zp > lo) & (zp < hi)
+        okl = okl & np.isfinite(z0) & (z0 > lo) & (z0 < hi)
+        oklt = okl.copy() & np.isfinite(lt)
+        for i in np.flatnonzero(~(okl & oklt).all(axis=1)):  # rare: an edge without parallax
+            fs = FeatureSet(points=P[i], lines=L[i], areas=areas)
+            z0[i], okl[i], lt[i], oklt[i] = est._lines_from_points(fs, zp[i], okp[i], z0[i], okl[i], lt[i], oklt[i], DepthReport(None, None, None))
+        st.zp[sc] = np.where(okp, zp, st.zp[sc])
+        st.z0[sc] = np.where(okl, z0, st.z0[sc])
+        st.lt[sc] = np.where(oklt, lt, st.lt[sc])
+
+
+class _BatchSensor:
+    """:class:`ExactSensor` for many scenes: true projection, per-scene noise, per-scene
+    believed intrinsics (scenes with the same intrinsics are normalized in one call)."""
+
+    def __init__(self, target: RectangleTarget, camera: Camera, noise_px: float, rngs, believed):
+        self.target, self.camera, self.noise_px, self.rngs = target, camera, float(noise_px), rngs
+        self.believed = believed
+        keys = [None if b is None else (b.fx, b.fy, b.cx, b.cy, tuple(b.distortion)) for b in believed]
+        self.groups: dict = {}
+        for s, k in enumerate(keys):
+            self.groups.setdefault(k, []).append(s)
+        self.groups = {k: np.array(v) for k, v in self.groups.items()}
+        self.X = target.corners()
+
+    def observe(self, T: np.ndarray, idx: np.ndarray):
+        """Features of scenes ``idx`` at camera poses ``T (k, 4, 4)``: points, lines ``(k, 4, 2)``,
+        border margins ``(k,)`` and the loss reason per scene (None: seen)."""
+        cam = self.camera
+        R, t = T[:, :3, :3], T[:, :3, 3]
+        P = np.einsum("kci,kij->kcj", self.X[None] - t[:, None, :], R)  # R^T (X - t) per corner
+        behind = np.any(P[..., 2] <= 0, axis=1)
+        k = len(idx)
+        n = self.X.shape[0]
+        uv = np.full((k, n, 2), np.nan)
+        front = ~behind
+        if front.any():
+            Pf = P[front]
+            uv[front] = cam.project((Pf[..., :2] / Pf[..., 2:3]).reshape(-1, 2)).reshape(-1, n, 2)
+        with np.errstate(invalid="ignore"):
+            border = np.minimum.reduce([uv[..., 0].min(1) + 0.5, cam.width - 0.5 - uv[..., 0].max(1), uv[..., 1].min(1) + 0.5, cam.height - 0.5 - uv[..., 1].max(1)])
+        border[behind] = -np.inf
+        reason = [None] * k
+        for i in np.flatnonzero(behind):
+            reason[i] = "a corner is behind the camera"
+        for i in np.flatnonzero(~behind & (border < 0)):
+            reason[i] = "a corner left the image"
+        seen = np.array([r is None for r in reason])
+        if self.noise_px > 0:
+            for i in np.flatnonzero(seen):  # each scene's own stream, in the single loop's order
+                uv[i] = uv[i] + self.rngs[idx[i]].normal(0.0, self.noise_px, (n, 2))
+        xy = np.full_like(uv, np.nan)
+        scene_key = {}
+        for key, members in self.groups.items():
+            for s in members:
+                scene_key[s] = key
+        by_key: dict = {}
+        for i in np.flatnonzero(seen):
+            by_key.setdefault(scene_key[idx[i]], []).append(i)
+        for key, rows in by_key.items():
+            b = self.believed[idx[rows[0]]] or cam
+            xy[rows] = b.normalize(uv[rows].reshape(-1, 2)).reshape(-1, n, 2)
+        lines = np.full_like(xy, np.nan)
+        if seen.any():
+            c = xy[seen]
+            rho, theta = line_through(c, np.roll(c, -1, axis=1))
+            lines[seen] = np.stack([rho, theta], axis=-1)
+        return xy, lines, border, reason
+
+
+def _law_inputs(law: ServoLaw):
+    if isinstance(law, PartiallyDecoupledIBVS):
+        if law.use_lambda_theta:
+            raise ValueError("run_batch: the proposed law with use_lambda_theta has no compiled kernel")
+        return "proposed"
+    if isinstance(law, ClassicalIBVS):
+        return "ibvs"
+    raise ValueError(f"run_batch: no batched kernel for the {law.name!r} law; batched methods: {', '.join(BATCH_METHODS)}")
+
+
+def _areas(areas, P: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """Area sizes ``(k, n_areas)`` as ``FeatureSet.area_values`` (eq. 17)."""
+    if not areas:
+        return np.zeros((len(P), 0))
+    a = np.array(areas)
+    p, l1, l2 = P[:, a[:, 0]], L[:, a[:, 1]], L[:, a[:, 2]]
+    return point_line_distance(p[..., 0], p[..., 1], l1[..., 0], l1[..., 1]) * point_line_distance(p[..., 0], p[..., 1], l2[..., 0], l2[..., 1])
+
+
+def run_batch(
+    law: ServoLaw,
+    target: RectangleTarget,
+    T_desired: SE3,
+    T_initial: list[SE3] | np.ndarray,
+    camera: Camera | None = None,
+    noise_px: float = 0.0,
+    seeds: list[int] | None = None,
+    believed: list[Camera | None] | None = None,
+    hand_eye_error: list[SE3 | None] | None = None,
+    estimator: TriangulationDepthEstimator | None = None,
+    depth_scale: float = 1.0,
+    max_steps: int = 100,
+    active_step_mm=PAPER_ACTIVE_STEP_MM,
+    gate: float | None = 0.05,
+    record: bool = False,
+) -> BatchResult:
+    """Run ``law`` from each initial pose in ``T_initial`` (list of SE3 or ``(N, 4, 4)``) toward
+    ``T_desired``, as ``run_loop(law, target, T_desired, T_initial[i], ExactSensor(camera,
+    noise_px, default_rng(seeds[i]), believed[i]), IdealMover(hand_eye_error[i]), estimator)``
+    with ``ScaledDepthEstimator(estimator, depth_scale)`` when the scale is not 1.
+
+    The desired features are observed from ``T_desired`` by each scene's sensor (so with noise
+    they use the scene's first draws, as in ``sensiservo run``). ``estimator``: a fresh
+    :class:`TriangulationDepthEstimator` whose settings are used (default settings if None).
+    ``record``: keep every scene's twists (``BatchResult.twists``).
+    """
+    kind = _law_inputs(law)
+    law.reset()
+    camera = camera or Camera.Example()
+    T = se3_matrices(T_initial) if not isinstance(T_initial, np.ndarray) else np.array(T_initial, dtype=float)
+    N = len(T)
+    seeds = [0] * N if seeds is None else list(seeds)
+    believed = [None] * N if believed is None else list(believed)
+    he = [None] * N if hand_eye_error is None else list(hand_eye_error)
+    if not (len(seeds) == len(believed) == len(he) == N):
+        raise ValueError("run_batch: seeds, believed and hand_eye_error need one entry per initial pose")
+    proto = estimator or TriangulationDepthEstimator()
+    if not isinstance(proto, TriangulationDepthEstimator) or proto.estimate is not None:
+        raise ValueError("run_batch: estimator must be a fresh TriangulationDepthEstimator")
+    if not (np.isfinite(depth_scale) and depth_scale > 0):
+        raise ValueError("run_batch: depth_scale must be finite and > 0")
+    rngs = [np.random.default_rng(s) for s in seeds] if noise_px > 0 else None  # ~50 us each: only when drawn
+    sensor = _BatchSensor(target, camera, noise_px, rngs, believed)
+    E = np.stack([np.eye(4) if e is None else np.asarray(e.A, float) for e in he])
+    has_E = np.array([e is not None for e in he])
+    Einv = _inv(E)
+
+    out = BatchResult(
+        converged=np.zeros(N, bool), steps=np.zeros(N, int), reason=["max_steps"] * N, poses=T.copy(),
+        min_border_px=np.full(N, np.inf), monitor_steps=np.zeros(N, int), moved=np.zeros(N, bool),
+        twists=[[] for _ in range(N)] if record else [],
+    )
+    all_idx = np.arange(N)
+    # desired features: each scene's sensor at the desired pose (its noise stream's first draws)
+    Pd, Ld, _, rd = sensor.observe(np.repeat(np.asarray(T_desired.A, float)[None], N, 0), all_idx)
+    alive = np.ones(N, bool)
+    for i, r in enumerate(rd):
+        if r is not None:
+            out.reason[i], alive[i] = f"features_lost: at the desired pose: {r}", False
+    areas = target.areas
+    Sd = _areas(areas, Pd, Ld)
+
+    def sense(idx, Tk):
+        xy, lines, border, reason = sensor.observe(Tk, idx)
+        out.min_border_px[idx] = np.minimum(out.min_border_px[idx], border)
+        ok = np.ones(len(idx), bool)
+        for i, r in enumerate(reason):
+            if r is not None:
+                out.reason[idx[i]], ok[i] = f"features_lost: {r}", False
+        return xy, lines, ok
+
+    idx = all_idx[alive]
+    P, L, ok = sense(idx, T[idx])
+    idx, P, L = idx[ok], P[ok], L[ok]
+    n, m = target.corners().shape[0], 4
+    st = _Scenes(N, n, m, proto.window)
+    tri = _BatchTriangulation(proto, st)
+    ar = PartiallyDecoupledIBVS.areas_array(areas)
+    prm = law.kernel_params()
+    active = None if active_step_mm is None else np.asarray(active_step_mm, float) * 1e-3
+    n_motions = 0 if active is None else 1
+    for k in range(max_steps + n_motions):
+        if len(idx) == 0:
+            break
+        if k >= n_motions:  # a servo step for every live scene
+            Zp, Zl = st.zp[idx] * depth_scale, st.z0[idx] * depth_scale
+            twist, keep = _servo(law, kind, prm, ar, areas, P, L, Pd[idx], Ld[idx], Sd[idx], Zp, Zl, st.lt[idx] / depth_scale, idx, out)
+            idx, P, L, twist = idx[keep], P[keep], L[keep], twist[keep]
+            if record:
+                for i, s in enumerate(idx):
+                    out.twists[s].append(twist[i])
+            out.steps[idx] += 1
+            step = se3_exp(twist)
+        else:
+            step = np.repeat(np.eye(4)[None], len(idx), 0)
+            step[:, :3, 3] = active
+        if len(idx) == 0:
+            break
+        # the ideal mover: the camera really moves by E step E^-1; the reported motion is step
+        actual = np.where(has_E[idx][:, None, None], E[idx] @ step @ Einv[idx], step)
+        T[idx] = T[idx] @ actual
+        out.moved[idx] = True
+        # the prediction gate, with the estimator's own (unscaled) depths
+        zp = st.zp[idx]
+        pred_ok = np.all(np.isfinite(zp), axis=1)
+        Xc = np.concatenate([P, np.ones(P.shape[:2] + (1,))], axis=2) * zp[..., None]
+        Q = np.einsum("kci,kij->kcj", Xc - step[:, None, :3, 3], step[:, :3, :3])
+        pred_ok &= np.all(Q[..., 2] > 0, axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            predicted = Q[..., :2] / Q[..., 2:3]
+        P_new, L_new, ok = sense(idx, T[idx])
+        if gate is not None:
+            with np.errstate(invalid="ignore"):
+                dev = np.sqrt(((P_new - predicted) ** 2).sum(-1)).max(-1)
+            bad = ok & pred_ok & (dev > gate)
+            for i in np.flatnonzero(bad):
+                out.reason[idx[i]] = f"features_lost: inconsistent with the executed motion (a point is {dev[i]:.3f} from its prediction > gate {gate})"
+            ok &= ~bad
+        idx, P, L, P_new, L_new, step = idx[ok], P[ok], L[ok], P_new[ok], L_new[ok], step[ok]
+        if len(idx):
+            tri.update(idx, P, L, P_new, L_new, P_new, L_new, step, areas)
+        P, L = P_new, L_new
+    out.poses = T
+    if record:
+        out.twists = [np.array(t).reshape(-1, 6) for t in out.twists]
+    return out
+
+
+def _servo(law, kind, prm, ar, areas, P, L, Pd, Ld, Sd, Zp, Zl, Zlt, idx, out):
+    """One law step for every live scene; returns (twists (k, 6), keep mask)."""
+    k = len(idx)
+    if kind == "proposed":
+        res = np.empty((k, kernels.P_OUT))
+        sw = np.empty((k, len(areas)))
+        kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, res, sw)
+        status, conv, scale_col = res[:, kernels.P_STATUS], res[:, kernels.P_CONV], kernels.P_TWIST
+        monitor = res[:, kernels.P_GAIN] < law.gain_rotation
+    else:
+        res = np.empty((k, kernels.I_OUT))
+        kernels.ibvs_step_batch(P, Pd, Zp, *law.kernel_params(), res)
+        status, conv, scale_col = res[:, kernels.I_STATUS], res[:, kernels.I_CONV], kernels.I_TWIST
+        monitor = np.zeros(k, bool)
+    twist = res[:, scale_col : scale_col + 6].copy()
+    keep = np.ones(k, bool)
+    for i in np.flatnonzero(status != kernels.STATUS_OK):  # the reference path, as a single step
+        s = idx[i]
+        cur = FeatureSet(points=P[i], lines=L[i], areas=areas)
+        des = FeatureSet(points=Pd[i], lines=Ld[i], areas=areas)
+        try:
+            r = law._reference_step(cur, des, DepthEstimate(Zp[i], Zl[i], Zlt[i]))
+        except ServoInputError as e:
+            out.reason[s], keep[i] = f"input_error: {e}", False
+            continue
+        twist[i], conv[i] = r.twist, r.converged
+        monitor[i] = bool(r.diagnostics.monitor)
+    out.monitor_steps[idx] += monitor & keep
+    done = keep & (conv != 0)
+    for i in np.flatnonzero(done):
+        out.converged[idx[i]], out.reason[idx[i]] = True, "converged"
+    return twist, keep & ~done
