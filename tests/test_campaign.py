@@ -359,3 +359,40 @@ def test_depth_study_levels_share_trials_and_bias_only_depth_users():
     i = [summary_row(run_method("ibvs", s, seed=t.seed, arm=False)) for s in (lo, hi)]
     assert p[0] == p[1]
     assert i[0] != i[1]
+
+
+# -- the batched engine ------------------------------------------------------------------------------
+def _same_rows(a, b):
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert set(x) == set(y)
+        for k in x:
+            if isinstance(x[k], float) and isinstance(y[k], float) and k != "elapsed_s":
+                assert x[k] == pytest.approx(y[k], abs=1e-9, nan_ok=True), (x["trial"], x["method"], k)
+            elif k != "elapsed_s":
+                assert x[k] == y[k], (x["trial"], x["method"], k, x[k], y[k])
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_batch_engine_gives_the_trial_engines_rows(tmp_path, workers):
+    """Noise, calibration and hand-eye errors, a depth error factor, a method without a kernel
+    (2.5d, run trial by trial inside the batch) and units of 7 trials: the same rows."""
+    sc = Scenario().model_copy(update={"servo": Scenario().servo.model_copy(update={"depth_scale": 1.1})})
+    cfg = cp.CampaignConfig(
+        trials=20, seed=5, mover="ideal", noise_px=0.4, focal_pct=(-3.0, 3.0), principal_point_px=5.0,
+        hand_eye_mm=2.0, hand_eye_deg=0.5, scenario=sc,
+    ).validate()  # fmt: skip
+    assert cp.batchable(cfg, "proposed") and cp.batchable(cfg, "ibvs") and not cp.batchable(cfg, "2.5d")
+    assert not cp.batchable(replace(cfg, mover="arm"), "proposed")
+    ref = run_api(cfg, tmp_path / "trial")
+    got = run_api(cfg, tmp_path / "batch", engine="batch", batch_size=7, workers=workers)
+    _same_rows(ref, got)
+    assert sum(r["status"] == "ok" for r in got) == len(got) and sum(r["converged"] for r in got) > 30
+
+
+def test_batch_engine_options_checked(tmp_path):
+    cfg = cp.CampaignConfig(trials=2, mover="ideal").validate()
+    with pytest.raises(cp.CampaignError, match="--engine"):
+        run_api(cfg, tmp_path / "a", engine="gpu")
+    with pytest.raises(cp.CampaignError, match="--batch-size"):
+        run_api(cfg, tmp_path / "b", engine="batch", batch_size=0)

@@ -188,6 +188,8 @@ def campaign(
     scenario: Path | None = typer.Option(None, help="base scenario TOML (its initial offset is replaced per trial)"),
     study: str | None = typer.Option(None, help="robustness study preset: noise | calibration | depth (a campaign per level, in sub-folders)"),
     workers: int | None = typer.Option(None, help="local worker processes (default: all cores; 1 runs in this process)"),
+    engine: str = typer.Option("trial", help="trial: one trial at a time | batch: units of --batch-size trials on the batched engine (feature level, ideal mover, proposed/ibvs; others run trial by trial); same rows"),
+    batch_size: int = typer.Option(1000, help="trials per unit of the batch engine"),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (instead of local workers)"),
     connect_timeout: float = typer.Option(10.0, help="seconds to wait for the Dask scheduler to answer"),
     out: Path | None = typer.Option(None, help="output folder (default ./sensiservo-out/campaign-<timestamp>/)"),
@@ -215,6 +217,8 @@ def campaign(
         _fail("--resume needs --out (the folder of the campaign to continue)")
     if workers is not None and workers < 1:
         _fail(f"--workers must be >= 1, got {workers}")
+    if engine not in cp.ENGINES:
+        _fail(f"--engine must be one of {', '.join(cp.ENGINES)}, got {engine!r}")
     n_workers = workers or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     out = out or Path("sensiservo-out") / datetime.now().strftime("campaign-%Y%m%d-%H%M%S")
     console = Console(stderr=as_json, quiet=quiet or as_json, width=None if sys.stdout.isatty() else 160)
@@ -243,7 +247,7 @@ def campaign(
             for (name, _, c, d, _), todo in zip(plans, todos):
                 if todo:
                     progress.update(task, description=f"{name:>10}")
-                    cp.execute(c, d, todo, workers=n_workers, scheduler=scheduler, on_trial=lambda t, rows, pid: progress.advance(task), connect_timeout=connect_timeout)
+                    cp.execute(c, d, todo, workers=n_workers, scheduler=scheduler, on_trial=lambda t, rows, pid: progress.advance(task), connect_timeout=connect_timeout, engine=engine, batch_size=batch_size)
     except cp.CampaignError as e:
         _fail(str(e))
     except KeyboardInterrupt:

@@ -52,6 +52,11 @@ __all__ = [
     "make_trial",
     "trial_scenario",
     "run_trial",
+    "run_trial_batch",
+    "run_unit",
+    "TrialBatch",
+    "batchable",
+    "ENGINES",
     "failed_rows",
     "open_campaign",
     "execute",
@@ -229,40 +234,117 @@ def _error_text(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}".replace("\r", " ").replace("\n", " | ")[:500]
 
 
-def failed_rows(cfg: CampaignConfig, t: Trial, error: str) -> list[dict]:
+def failed_rows(cfg: CampaignConfig, t, error: str) -> list[dict]:
+    if isinstance(t, TrialBatch):
+        return [r for u in t.trials for r in failed_rows(cfg, u, error)]
     rows = [_base_row(t, m) for m in cfg.methods]
     for r in rows:
         r["error"] = error
     return rows
 
 
+def _method_row(t: Trial, m: str, sc: Scenario | None, cfg: CampaignConfig) -> dict:
+    row, t0 = _base_row(t, m), time.perf_counter()
+    if sc is not None:
+        try:
+            run = run_method(m, sc, features_only=cfg.features_only, seed=t.seed, arm=cfg.mover == "arm")
+            s = summary_row(run)
+            _fill_row(row, s["converged"], s["steps"], s["stop_reason"], s["final_error"], s["min_border_margin_px"], s["features_lost"], sum(1 for r in run.result.results if r.diagnostics.monitor))
+        except Exception as ex:  # recorded, never dropped; KeyboardInterrupt still stops
+            row.update(status="failed", error=_error_text(ex))
+    row["elapsed_s"] = time.perf_counter() - t0
+    return row
+
+
+def _fill_row(row: dict, converged: bool, steps: int, reason: str, e: dict, min_border: float, lost: bool, monitor_steps: int) -> None:
+    row.update(status="ok", converged=bool(converged), steps=int(steps), stop_reason=reason)
+    row.update({f"err_{k}": e[k] for k in ERR_KEYS})
+    row["final_pos_err_mm"] = math.sqrt(sum(e[k] ** 2 for k in ERR_KEYS[:3]))
+    row["final_rot_err_deg"] = math.sqrt(sum(e[k] ** 2 for k in ERR_KEYS[3:]))
+    row.update(min_border_px=float(min_border), features_lost=bool(lost), monitor_steps=int(monitor_steps))
+
+
 def run_trial(cfg: CampaignConfig, t: Trial) -> list[dict]:
     """Every method of ``cfg`` from the trial's pose with the trial's seed: one row each. A method
     that raises gives a ``failed`` row with the error; the others still run."""
     sc = trial_scenario(cfg, t) if not t.error else None
-    rows = []
+    return [_method_row(t, m, sc, cfg) for m in cfg.methods]
+
+
+# -- the batched engine -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TrialBatch:
+    """Trials run together by the batched engine (one unit of work for a backend)."""
+
+    trials: tuple[Trial, ...]
+
+    @property
+    def index(self) -> int:
+        return self.trials[0].index
+
+
+def batchable(cfg: CampaignConfig, method: str) -> bool:
+    """Whether ``method`` of ``cfg`` runs on :func:`~sensiservo.sim.batch.run_batch` (feature
+    level, ideal mover, triangulation depth, a law with a compiled kernel); others run trial by trial."""
+    from .batch import BATCH_METHODS
+
+    return cfg.features_only and cfg.mover == "ideal" and cfg.scenario.servo.depth != "paper" and method in BATCH_METHODS
+
+
+def run_trial_batch(cfg: CampaignConfig, unit: TrialBatch) -> list[dict]:
+    """The rows of every trial of ``unit`` (trial order, then ``cfg.methods`` order), the same
+    rows :func:`run_trial` gives (to rounding; ``tests/test_campaign.py``). Batchable methods run
+    all trials at once; ``elapsed_s`` is then the batch's wall time divided among its trials."""
+    from spatialmath import SE3
+
+    from .batch import run_batch
+    from .experiment import make_law
+    from .scene import pose_error_mm_deg
+
+    trials = list(unit.trials)
+    scs = {t.index: trial_scenario(cfg, t) for t in trials if not t.error}
+    rows: dict[tuple[int, str], dict] = {}
+    live = [t for t in trials if not t.error]
     for m in cfg.methods:
-        row, t0 = _base_row(t, m), time.perf_counter()
-        if sc is not None:
-            try:
-                run = run_method(m, sc, features_only=cfg.features_only, seed=t.seed, arm=cfg.mover == "arm")
-                s = summary_row(run)
-                e = s["final_error"]
-                row.update(status="ok", converged=s["converged"], steps=s["steps"], stop_reason=s["stop_reason"])
-                row.update({f"err_{k}": e[k] for k in ERR_KEYS})
-                row["final_pos_err_mm"] = math.sqrt(sum(e[k] ** 2 for k in ERR_KEYS[:3]))
-                row["final_rot_err_deg"] = math.sqrt(sum(e[k] ** 2 for k in ERR_KEYS[3:]))
-                row.update(min_border_px=s["min_border_margin_px"], features_lost=s["features_lost"])
-                row["monitor_steps"] = sum(1 for r in run.result.results if r.diagnostics.monitor)
-            except Exception as ex:  # recorded, never dropped; KeyboardInterrupt still stops
-                row.update(status="failed", error=_error_text(ex))
-        row["elapsed_s"] = time.perf_counter() - t0
-        rows.append(row)
-    return rows
+        if not (batchable(cfg, m) and live):
+            continue
+        t0 = time.perf_counter()
+        sc0 = scs[live[0].index]
+        try:
+            res = run_batch(
+                make_law(m, sc0), sc0.rectangle(), sc0.desired_pose(), [scs[t.index].initial_pose() for t in live],
+                camera=sc0.true_camera(), noise_px=live[0].noise_px, seeds=[t.seed for t in live],
+                believed=[scs[t.index].believed_camera() for t in live], hand_eye_error=[scs[t.index].hand_eye_error() for t in live],
+                depth_scale=sc0.servo.depth_scale, max_steps=sc0.servo.max_steps,
+            )  # fmt: skip
+            error = None
+        except Exception as ex:
+            res, error = None, _error_text(ex)
+        share = (time.perf_counter() - t0) / len(live)
+        T_d = sc0.desired_pose()
+        for i, t in enumerate(live):
+            row = _base_row(t, m)
+            if res is None:
+                row.update(status="failed", error=error)
+            else:
+                e = dict(zip(ERR_KEYS, (float(v) for v in pose_error_mm_deg(T_d, SE3(res.poses[i], check=False)))))
+                _fill_row(row, res.converged[i], res.steps[i] + int(res.moved[i]), res.reason[i], e, res.min_border_px[i], res.features_lost[i], res.monitor_steps[i])
+            row["elapsed_s"] = share
+            rows[(t.index, m)] = row
+    out = []
+    for t in trials:
+        sc = scs.get(t.index)
+        out += [rows.get((t.index, m)) or _method_row(t, m, sc, cfg) for m in cfg.methods]
+    return out
+
+
+def run_unit(cfg: CampaignConfig, unit) -> list[dict]:
+    """A backend's unit of work: a :class:`Trial` (the per-trial engine) or a :class:`TrialBatch`."""
+    return run_trial_batch(cfg, unit) if isinstance(unit, TrialBatch) else run_trial(cfg, unit)
 
 
 # -- workers ---------------------------------------------------------------------------------
-Runner = Callable[[CampaignConfig, Trial], list[dict]]  # run_trial, or a stand-in (tests)
+Runner = Callable[[CampaignConfig, "Trial | TrialBatch"], list[dict]]  # run_unit, or a stand-in (tests)
 _WORKER: tuple[CampaignConfig, Runner] | None = None
 
 
@@ -555,6 +637,20 @@ def open_campaign(cfg: CampaignConfig, out: Path, resume: bool = False, retry_fa
     return [i for i in range(cfg.trials) if i not in done]
 
 
+ENGINES = ("trial", "batch")
+
+
+def _chunks(trials: Iterable[Trial], size: int) -> Iterable[TrialBatch]:
+    buf: list[Trial] = []
+    for t in trials:
+        buf.append(t)
+        if len(buf) == size:
+            yield TrialBatch(tuple(buf))
+            buf = []
+    if buf:
+        yield TrialBatch(tuple(buf))
+
+
 def execute(
     cfg: CampaignConfig,
     out: Path,
@@ -562,25 +658,49 @@ def execute(
     workers: int = 1,
     scheduler: str | None = None,
     on_trial: OnTrial | None = None,
-    runner: Runner = run_trial,
+    runner: Runner | None = None,
     connect_timeout: float = 10.0,
+    engine: str = "trial",
+    batch_size: int = 1000,
 ) -> None:
     """Run the trials ``todo`` and append their rows to ``out/results.csv`` as each finishes.
     ``workers`` 1: in this process; K > 1: a local pool of K processes; ``scheduler``: a Dask
     cluster (``workers`` is then ignored). ``on_trial(trial, rows, pid)`` after each is
-    recorded; ``runner(cfg, trial) -> rows``: what runs a trial (a module-level function, as
-    it is pickled by reference). ``connect_timeout`` (s): to reach the Dask scheduler."""
+    recorded; ``runner(cfg, unit) -> rows``: what runs a unit of work (a module-level function,
+    as it is pickled by reference; default :func:`run_unit`). ``connect_timeout`` (s): to reach
+    the Dask scheduler.
+
+    ``engine``: ``"trial"`` runs trial by trial; ``"batch"`` hands the backend units of
+    ``batch_size`` trials, whose batchable methods (:func:`batchable`) run on the batched
+    engine (``sim.batch``) -- same rows, many times faster; a unit is then written (and lost
+    on a crash) as a whole. With local workers the units are made small enough to keep every
+    worker busy."""
     if workers < 1:
         raise CampaignError(f"--workers must be >= 1, got {workers}")
+    if engine not in ENGINES:
+        raise CampaignError(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if batch_size < 1:
+        raise CampaignError(f"--batch-size must be >= 1, got {batch_size}")
+    runner = runner or run_unit
     csv_path = Path(out) / RESULTS_FILE
-    trials = (make_trial(cfg, i) for i in todo)
+    todo = list(todo)
+    trials: Iterable = (make_trial(cfg, i) for i in todo)
+    if engine == "batch":
+        n_par = 1 if (workers == 1 and not scheduler) else 2 * workers if not scheduler else 8
+        trials = _chunks(trials, max(1, min(batch_size, -(-len(todo) // n_par))))
+    per_trial = len(cfg.methods)
     with csv_path.open("a", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
 
-        def record(t: Trial, rows: list[dict], pid: int) -> None:
+        def record(t, rows: list[dict], pid: int) -> None:
             w.writerows([_fmt(r[k]) for k in CSV_FIELDS] for r in rows)
-            f.flush()  # one write per trial: a killed campaign loses at most the trials in flight
-            if on_trial is not None:
+            f.flush()  # one write per unit: a killed campaign loses at most the units in flight
+            if on_trial is None:
+                return
+            if isinstance(t, TrialBatch):
+                for i, u in enumerate(t.trials):
+                    on_trial(u, rows[i * per_trial : (i + 1) * per_trial], pid)
+            else:
                 on_trial(t, rows, pid)
 
         if scheduler:
