@@ -148,3 +148,34 @@ def test_scaled_estimator_biases_every_depth(rng):
     np.testing.assert_allclose(est.estimate.lines_lt, ltt / 2.0, atol=1e-6)
     with pytest.raises(ValueError):
         ScaledDepthEstimator(TriangulationDepthEstimator(), 0.0)
+
+
+@pytest.mark.parametrize("window", [1, 2, 4])
+def test_triangulation_kernel_equals_reference(rng, window):
+    """The compiled update (the default) and the NumPy/SVD reference in lockstep over long noisy
+    sequences: window filling and sliding, views that do not join (tiny motions), uninformative
+    steps; the same estimates (to rounding: the kernel takes the lines from an eigen-decomposition
+    of N^T N where the reference takes an SVD of N) and the same reports."""
+    for _ in range(15):
+        C = random_rectangle(rng)
+        ests = [TriangulationDepthEstimator(window=window), TriangulationDepthEstimator(window=window)]
+        ests[0].engine, ests[1].engine = "kernel", "reference"
+        for k in range(12):
+            size = [0.03, 0.001, 0.01][k % 3]  # 1 mm: below min_translation
+            tw = np.r_[rng.normal(size=3) * size, rng.normal(size=3) * np.radians(3)]
+            before, after, motion, C = step(C, tw)
+            noisy = [FeatureSet.from_corners(f.points + rng.normal(0, 2e-4, (4, 2))) for f in (before, after)]
+            reps = [e.update(*noisy, motion) for e in ests]
+            assert reps[0].notes == reps[1].notes
+            for a in ("updated_points", "updated_lines", "updated_lt"):
+                np.testing.assert_array_equal(getattr(reps[0], a), getattr(reps[1], a))
+            a, b = ests[0].estimate, ests[1].estimate
+            if a is None:
+                assert b is None
+                continue
+            # (small parallax: the triangulation is ill-conditioned, cond ~ 2 / parallax^2, so two
+            # correct solvers agree to ~1e-10, not to eps; the 2e-4 feature noise costs ~1e-2)
+            np.testing.assert_allclose(a.points, b.points, rtol=1e-8, equal_nan=True)
+            np.testing.assert_allclose(a.lines_z0, b.lines_z0, rtol=1e-8, equal_nan=True)
+            np.testing.assert_allclose(a.lines_lt, b.lines_lt, rtol=1e-7, atol=1e-9, equal_nan=True)
+        assert ests[0]._count == ests[1]._count

@@ -351,6 +351,43 @@ def _campaign_config(given: dict, stored):
 
 
 @app.command()
+def bench(
+    as_json: bool = typer.Option(False, "--json", help="print only the contract JSON (docs/performance.md) to stdout"),
+    quick: bool = typer.Option(False, "--quick", help="fewer repetitions (a smoke run; noisier figures)"),
+) -> None:
+    """Speed figures: control steps, batched engine, vision, rendering, closed loops, campaigns (docs/performance.md)."""
+    from . import bench as b
+
+    console = Console(stderr=True)
+    with console.status("benchmarking") as status:
+        res = b.measure(quick=quick, on_stage=lambda s: status.update(f"benchmarking: {s}"))
+    if as_json:
+        sys.stdout.write(json.dumps({k: res[k] for k in b.KEYS}) + "\n")
+        return
+    visp = b.ANCHORS["visp_ibvs_step_us"]
+    t = Table(title=f"sensiservo bench (medians; {res['machine']})")
+    for c in ("figure", "value", "compared with"):
+        t.add_column(c)
+    mv = res.get("mvtb_ibvs_step_us")
+    mvtxt = f"; MVTB {res['mvtb_version']} control law {mv:.0f} us here: {mv / res['proposed_step_us']:.1f}x faster" if mv else ""
+    rows = [
+        ("proposed step", f"{res['proposed_step_us']:.1f} us", f"ViSP IBVS {visp} us: {visp / res['proposed_step_us']:.2f}x faster{mvtxt}; NumPy reference {res['proposed_step_us_reference']:.0f} us"),
+        ("IBVS step (4 points)", f"{res['ibvs_step_us']:.1f} us", f"ViSP {visp} us: {visp / res['ibvs_step_us']:.2f}x; NumPy/SVD reference {res['ibvs_step_us_reference']:.0f} us"),
+        ("batched proposed step, N = 10,000", f"{res['batched_scene_step_us']:.2f} us / scene", f"ViSP / 10 = {visp / 10:.1f} us: {visp / res['batched_scene_step_us']:.1f}x ViSP's throughput"),
+        ("batched IBVS step, N = 10,000", f"{res['batched_ibvs_scene_step_us']:.2f} us / scene", ""),
+        ("vision, closed loop (track)", f"{res['vision_frame_ms']:.1f} ms / frame", f"full-frame extract {res['vision_full_frame_ms']:.1f} ms; target 15 ms"),
+        ("render 1626x1238", f"{res['render_frame_ms']:.1f} ms / frame", ""),
+        ("feature-level loop, one scene", f"{res['feature_sim_steps_per_s']:,.0f} steps/s", "target 2,000"),
+        ("feature-level loop, batched (2,000 scenes)", f"{res['batched_world_steps_per_s']:,.0f} steps/s", ""),
+        ("campaign (defaults: arm, 3 methods, all cores)", f"{res['campaign_trials_per_min']:,.0f} trials/min", "target 2,000 (issue 6)"),
+        ("campaign --mover ideal --engine batch (proposed, ibvs; 1 process)", f"{res['campaign_batch_ideal_trials_per_min']:,.0f} trials/min", ""),
+    ]
+    for r in rows:
+        t.add_row(*r)
+    Console().print(t)
+
+
+@app.command()
 def version() -> None:
     """Print the version."""
     print(__version__)

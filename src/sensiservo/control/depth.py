@@ -280,12 +280,23 @@ class TriangulationDepthEstimator(DepthEstimator):
         self.window = int(window)
         self.min_parallax = float(min_parallax)
         # The window as stacked arrays (one numpy call per step, whatever the window size):
-        # for each earlier view, its pose in the current frame (R (V, 3, 3), t (V, 3)), its unit
-        # point rays (V, n, 3) and unit interpretation-plane normals (V, m, 3), in its own frame.
-        self._R = np.zeros((0, 3, 3))
-        self._t = np.zeros((0, 3))
-        self._rays = None
-        self._normals = None
+        # for each earlier view, its pose in the current frame (R (W, 3, 3), t (W, 3)), its unit
+        # point rays (W, n, 3) and unit interpretation-plane normals (W, m, 3), in its own frame;
+        # the first ``_count`` entries are in use, oldest first.
+        self._R = self._t = self._rays = self._normals = None
+        self._count = 0
+
+    #: ``"auto"``: the compiled update (``kernels.triangulation_update``) when numba is
+    #: installed; ``"kernel"``: it even as plain Python; ``"reference"``: the NumPy/SVD code.
+    #: Same estimates to rounding (``tests/test_depth.py``).
+    engine: str = "auto"
+
+    def _window(self, n: int, m: int) -> None:
+        if self._rays is None or self._rays.shape[1:] != (n, 3) or self._normals.shape[1:] != (m, 3):
+            W = self.window
+            self._R, self._t = np.zeros((W, 3, 3)), np.zeros((W, 3))
+            self._rays, self._normals = np.zeros((W, n, 3)), np.zeros((W, m, 3))
+            self._count = 0
 
     @staticmethod
     def _unit_rays(f: FeatureSet) -> np.ndarray:
@@ -300,45 +311,68 @@ class TriangulationDepthEstimator(DepthEstimator):
         return n / np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
 
     def _observe(self, before, after, motion):
-        # re-express the window in the new frame: T_v <- motion^-1 T_v
+        from . import kernels
+
+        self._window(after.n_points, after.n_lines)
         Rm, tm = motion.R, motion.t
-        self._R = np.einsum("ji,vjk->vik", Rm, self._R)
-        self._t = (self._t - tm) @ Rm
-        # A view joins the window only if it adds baseline: near convergence the camera barely
-        # moves, and the older, well-separated views are what keeps the depth observable.
-        if len(self._R) == 0 or np.linalg.norm(tm) >= self.min_translation:
-            rays, normals = self._unit_rays(before)[None], self._unit_normals(before)[None]
-            self._R = np.concatenate([self._R, Rm.T[None]])[-self.window :]
-            self._t = np.concatenate([self._t, (-tm @ Rm)[None]])[-self.window :]
-            self._rays = rays if self._rays is None else np.concatenate([self._rays, rays])[-self.window :]
-            self._normals = normals if self._normals is None else np.concatenate([self._normals, normals])[-self.window :]
-        baseline = float(np.sqrt(np.einsum("vi,vi->v", self._t, self._t)).max())
-        if baseline < self.min_translation:
-            return self._uninformative(after, baseline)
-        zp, okp = self._points(after)
-        z0, lt, okl = self._lines(after)
+        if self.engine not in ("auto", "kernel", "reference"):
+            raise ValueError(f"engine must be 'auto', 'kernel' or 'reference', got {self.engine!r}")
+        if self.engine == "kernel" or (self.engine == "auto" and kernels.JIT):
+            n, m = after.n_points, after.n_lines
+            zp, okp, z0, lt, okl = np.empty(n), np.empty(n, bool), np.empty(m), np.empty(m), np.empty(m, bool)
+            self._count, status, baseline = kernels.triangulation_update(
+                self._R, self._t, self._rays, self._normals, self._count, before.points, before.lines, after.points, after.lines,
+                np.ascontiguousarray(Rm), np.ascontiguousarray(tm), self.min_translation, self.min_parallax, zp, okp, z0, lt, okl,
+            )  # fmt: skip
+            if status == kernels.T_UNINFORMATIVE:
+                return self._uninformative(after, baseline)
+        else:
+            baseline = self._slide(before, Rm, tm)
+            if baseline < self.min_translation:
+                return self._uninformative(after, baseline)
+            zp, okp = self._points(after)
+            z0, lt, okl = self._lines(after)
         report = DepthReport(None, None, None)
         self._merge(after, zp, okp, z0, okl, lt, okl.copy(), report)
         return report
 
+    def _slide(self, before: FeatureSet, Rm: np.ndarray, tm: np.ndarray) -> float:
+        """Re-express the window in the new frame (``T_v <- motion^-1 T_v``), add the previous
+        view, return the longest baseline."""
+        c = self._count
+        self._R[:c] = np.einsum("ji,vjk->vik", Rm, self._R[:c])
+        self._t[:c] = (self._t[:c] - tm) @ Rm
+        # A view joins the window only if it adds baseline: near convergence the camera barely
+        # moves, and the older, well-separated views are what keeps the depth observable.
+        if c == 0 or np.linalg.norm(tm) >= self.min_translation:
+            if c == self.window:  # drop the oldest
+                for a in (self._R, self._t, self._rays, self._normals):
+                    a[:-1] = a[1:].copy()
+                c -= 1
+            self._R[c], self._t[c] = Rm.T, -tm @ Rm
+            self._rays[c], self._normals[c] = self._unit_rays(before), self._unit_normals(before)
+            self._count = c = c + 1
+        return float(np.sqrt(np.einsum("vi,vi->v", self._t[:c], self._t[:c])).max())
+
     def _points(self, cur: FeatureSet):
         """The point closest to every view's ray: ``sum_v (I - d d^T) X = sum_v (I - d d^T) c_v``."""
+        c = self._count
         d0 = self._unit_rays(cur)  # current view: centre at the origin
-        D = np.einsum("vij,vnj->vni", self._R, self._rays)  # earlier rays in the current frame
+        D = np.einsum("vij,vnj->vni", self._R[:c], self._rays[:c])  # earlier rays in the current frame
         D = np.concatenate([d0[None], D])  # (V + 1, n, 3)
         P = np.eye(3) - D[..., :, None] * D[..., None, :]  # projectors orthogonal to each ray
         A = P.sum(axis=0)
-        b = np.einsum("vnij,vj->ni", P[1:], self._t)
+        b = np.einsum("vnij,vj->ni", P[1:], self._t[:c])
         X = np.linalg.solve(A, b[..., None])[..., 0]
         parallax = np.sqrt(np.einsum("vni,vni->vn", c := _cross(d0[None], D[1:]), c)).max(axis=0)
         return X[:, 2], parallax > self.min_parallax
 
     def _lines(self, cur: FeatureSet):
         """The line closest to every view's interpretation plane ``n . X = n . c_v``."""
-        m = cur.n_lines
-        Nv = np.einsum("vij,vmj->vmi", self._R, self._normals)  # earlier normals in the current frame
+        m, c = cur.n_lines, self._count
+        Nv = np.einsum("vij,vmj->vmi", self._R[:c], self._normals[:c])  # earlier normals in the current frame
         N = np.concatenate([self._unit_normals(cur)[None], Nv]).transpose(1, 0, 2)  # (m, V + 1, 3)
-        d = np.concatenate([np.zeros((1, m)), np.einsum("vmi,vi->vm", Nv, self._t)]).T  # (m, V + 1)
+        d = np.concatenate([np.zeros((1, m)), np.einsum("vmi,vi->vm", Nv, self._t[:c])]).T  # (m, V + 1)
         U, s, Vt = np.linalg.svd(N, full_matrices=False)  # (m, V+1, k), (m, k), (m, k, 3), k = min(V+1, 3)
         # line direction: orthogonal to every normal (with two views, the cross of the two rows)
         u = Vt[:, 2, :] if Vt.shape[1] == 3 else _cross(Vt[:, 0, :], Vt[:, 1, :])

@@ -11,8 +11,8 @@ hand-eye error, so a campaign's trials map one-to-one onto scenes.
 
 Where the time goes is batched: one OpenCV call projects every scene's corners, the servo
 laws run as one compiled loop over scenes (:mod:`~sensiservo.control.kernels`), the depth
-estimator's window algebra is stacked over scenes with equal window sizes (the same array
-shapes, hence the same LAPACK calls, as the single-scene estimator). Scenes that stop drop
+estimator's compiled update (``kernels.triangulation_update``, the single estimator's default)
+loops over scenes. Scenes that stop drop
 out of the arrays. A scene whose step the kernel hands back (ill-conditioned matrix, bad
 depth) takes the reference law for that step, as a single step would.
 
@@ -29,7 +29,7 @@ import numpy as np
 from spatialmath import SE3
 
 from ..control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, ServoLaw, TriangulationDepthEstimator, kernels
-from ..control.depth import DepthReport, line_depths
+from ..control.depth import DepthReport
 from ..features import FeatureSet
 from ..features.geometry import line_through, point_line_distance
 from ..vision import Camera
@@ -121,88 +121,27 @@ class _Scenes:
         self.lt = np.full((n_scenes, m), np.nan)
 
 
-def _unit_rays(points: np.ndarray) -> np.ndarray:
-    m = np.concatenate([points, np.ones(points.shape[:-1] + (1,))], axis=-1)
-    return m / np.sqrt(np.einsum("...i,...i->...", m, m))[..., None]
-
-
-def _unit_normals(lines: np.ndarray) -> np.ndarray:
-    n = np.stack([np.cos(lines[..., 1]), np.sin(lines[..., 1]), -lines[..., 0]], axis=-1)
-    return n / np.sqrt(np.einsum("...i,...i->...", n, n))[..., None]
-
-
-def _cross(a, b):
-    from ..control.depth import _cross as cross
-
-    return cross(a, b)
-
-
 class _BatchTriangulation:
-    """:class:`TriangulationDepthEstimator` over the active scenes (same window rules, same
-    least squares). Scenes are grouped by window size so every stacked call has the shapes of
-    the single-scene estimator's."""
+    """:class:`TriangulationDepthEstimator` over the active scenes: the compiled update
+    (``kernels.triangulation_update``, the single estimator's default) looped over scenes, then
+    the estimator's acceptance rules vectorized."""
 
     def __init__(self, proto: TriangulationDepthEstimator, st: _Scenes):
         self.proto, self.st = proto, st
 
-    def update(self, idx: np.ndarray, before_p, before_l, after_p, after_l, P_after: np.ndarray, L_after: np.ndarray, motion: np.ndarray, areas) -> None:
+    def update(self, idx: np.ndarray, Pb, Lb, Pa, La, motion: np.ndarray, areas) -> None:
         st, est = self.st, self.proto
-        Rm, tm = motion[:, :3, :3], motion[:, :3, 3]
-        W = st.window
-        # the window in the new frame: R_v <- Rm^T R_v, t_v <- Rm^T (t_v - tm)
-        st.R[idx] = np.einsum("sji,svjk->svik", Rm, st.R[idx])
-        st.t[idx] = np.einsum("svj,sji->svi", st.t[idx] - tm[:, None, :], Rm)
-        join = (st.count[idx] == 0) | (np.sqrt(np.einsum("si,si->s", tm, tm)) >= est.min_translation)
-        jl = np.flatnonzero(join)  # (local rows of) the scenes whose previous view joins
-        js = idx[jl]
-        full = js[st.count[js] == W]
-        for a in (st.R, st.t, st.rays, st.normals):  # a full window drops its oldest view
-            a[full] = np.roll(a[full], -1, axis=1)
-        k = np.minimum(st.count[js], W - 1)
-        st.R[js, k] = np.swapaxes(Rm[jl], 1, 2)
-        st.t[js, k] = np.einsum("sj,sji->si", -tm[jl], Rm[jl])
-        st.rays[js, k] = _unit_rays(before_p[jl])
-        st.normals[js, k] = _unit_normals(before_l[jl])
-        st.count[js] = k + 1
-        for V in np.unique(st.count[idx]):
-            loc = np.flatnonzero(st.count[idx] == V)
-            sc = idx[loc]
-            tv = st.t[sc, :V]
-            baseline = np.sqrt(np.einsum("svi,svi->sv", tv, tv)).max(axis=1)
-            informative = baseline >= est.min_translation
-            loc, sc = loc[informative], sc[informative]
-            if len(sc) == 0:
-                continue
-            zp, okp = self._points(sc, V, after_p[loc])
-            z0, lt, okl = self._lines(sc, V, after_l[loc])
-            self._merge(sc, P_after[loc], L_after[loc], areas, zp, okp, z0, okl, lt)
-
-    def _points(self, sc, V, cur):
-        st = self.st
-        d0 = _unit_rays(cur)  # (S, n, 3)
-        D = np.einsum("svij,svnj->svni", st.R[sc, :V], st.rays[sc, :V])
-        D = np.concatenate([d0[:, None], D], axis=1)  # (S, V + 1, n, 3)
-        P = np.eye(3) - D[..., :, None] * D[..., None, :]
-        A = P.sum(axis=1)
-        b = np.einsum("svnij,svj->sni", P[:, 1:], st.t[sc, :V])
-        X = np.linalg.solve(A, b[..., None])[..., 0]
-        c = _cross(d0[:, None], D[:, 1:])
-        parallax = np.sqrt(np.einsum("svni,svni->svn", c, c)).max(axis=1)
-        return X[..., 2], parallax > self.proto.min_parallax
-
-    def _lines(self, sc, V, cur):
-        st = self.st
-        S, m = cur.shape[0], cur.shape[1]
-        Nv = np.einsum("svij,svmj->svmi", st.R[sc, :V], st.normals[sc, :V])
-        N = np.concatenate([_unit_normals(cur)[:, None], Nv], axis=1).transpose(0, 2, 1, 3)  # (S, m, V+1, 3)
-        d = np.concatenate([np.zeros((S, 1, m)), np.einsum("svmi,svi->svm", Nv, st.t[sc, :V])], axis=1).transpose(0, 2, 1)
-        U, s, Vt = np.linalg.svd(N, full_matrices=False)
-        u = Vt[..., 2, :] if Vt.shape[-2] == 3 else _cross(Vt[..., 0, :], Vt[..., 1, :])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            Ub = np.einsum("smvk,smv->smk", U[..., :2], d) / s[..., :2]
-        X = np.einsum("smk,smkj->smj", Ub, Vt[..., :2, :])
-        z0, lt = line_depths(cur.reshape(-1, 2), X.reshape(-1, 3), u.reshape(-1, 3))
-        return z0.reshape(S, m), lt.reshape(S, m), s[..., 1] > self.proto.min_parallax
+        k, n, m = len(idx), Pa.shape[1], La.shape[1]
+        zp, okp, z0, lt, okl = np.empty((k, n)), np.empty((k, n), bool), np.empty((k, m)), np.empty((k, m)), np.empty((k, m), bool)
+        status = np.empty(k, np.int64)
+        kernels.triangulation_update_batch(
+            st.R, st.t, st.rays, st.normals, st.count, idx.astype(np.int64), Pb, Lb, Pa, La,
+            np.ascontiguousarray(motion[:, :3, :3]), np.ascontiguousarray(motion[:, :3, 3]),
+            est.min_translation, est.min_parallax, zp, okp, z0, lt, okl, status,
+        )  # fmt: skip
+        inf = status == kernels.T_INFORMATIVE  # the others keep every estimate
+        if inf.any():
+            self._merge(idx[inf], Pa[inf], La[inf], areas, zp[inf], okp[inf], z0[inf], okl[inf], lt[inf])
 
     def _merge(self, sc, P, L, areas, zp, okp, z0, okl, lt):
         st, est = self.st, self.proto
@@ -417,7 +356,7 @@ def run_batch(
             ok &= ~bad
         idx, P, L, P_new, L_new, step = idx[ok], P[ok], L[ok], P_new[ok], L_new[ok], step[ok]
         if len(idx):
-            tri.update(idx, P, L, P_new, L_new, P_new, L_new, step, areas)
+            tri.update(idx, P, L, P_new, L_new, step, areas)
         P, L = P_new, L_new
     out.poses = T
     if record:

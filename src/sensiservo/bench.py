@@ -1,0 +1,276 @@
+"""``sensiservo bench``: the speed figures of docs/performance.md, measured in one process.
+
+Every figure is a median over repeated timings after a warm-up (the machine may be shared:
+compare ratios from one run). OpenCV runs on one thread, so the per-frame and per-step
+figures are per core; the campaign figure uses every core, as ``sensiservo campaign`` does.
+
+======================  =====================================================================
+key                     what is timed
+======================  =====================================================================
+proposed_step_us        ``PartiallyDecoupledIBVS.step`` (4 lines, 4 points, 1 area; monitor,
+                        limits, diagnostics), a perturbed view of the paper's rectangle
+ibvs_step_us            ``ClassicalIBVS.step`` with 4 points (ViSP's 4-point IBVS)
+batched_scene_step_us   the proposed step on N = 10,000 scenes at once, per scene
+vision_frame_ms         feature extraction of one 1626x1238 frame in the closed loop (local
+                        search around the prediction, ``vision.extract.track``)
+render_frame_ms         rendering one 1626x1238 frame (homography, distortion, blur, noise)
+feature_sim_steps_per_s the feature-level closed loop of one scene (``run_loop``: exact sensor
+                        with 0.3 px noise, triangulation depth, ideal mover), servo steps per s
+campaign_trials_per_min ``sensiservo campaign`` defaults (feature level, UP6 arm, the paper's
+                        three methods, all cores), trials per minute
+======================  =====================================================================
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ANCHORS", "KEYS", "measure", "machine"]
+
+KEYS = (
+    "proposed_step_us",
+    "ibvs_step_us",
+    "batched_scene_step_us",
+    "vision_frame_ms",
+    "render_frame_ms",
+    "feature_sim_steps_per_s",
+    "campaign_trials_per_min",
+    "machine",
+)
+# Published on this kind of machine (issue 7): ViSP 3.5 vpServo::computeControlLaw(), 4 points;
+# Machine Vision Toolbox for Python 2.4 IBVS step.
+ANCHORS = {"visp_ibvs_step_us": 14.0, "mvtb_ibvs_step_us": (220.0, 240.0)}
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    import numba
+
+    return f"{platform.system()} {platform.machine()}, {cpu}, {cores} cores, Python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}"
+
+
+def _per_call(fn: Callable[[], object], calls: int, repeats: int) -> float:
+    """Median over ``repeats`` blocks of the mean time (s) of ``calls`` calls."""
+    for _ in range(max(10, calls // 5)):
+        fn()
+    blocks = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        blocks.append((time.perf_counter() - t0) / calls)
+    return float(np.median(blocks))
+
+
+def _scene():
+    from spatialmath import SE3
+
+    from .control import DepthEstimate
+    from .sim import ExactSensor, RectangleTarget
+    from .sim.scenario import paper_desired_pose
+
+    target = RectangleTarget()
+    T_des = paper_desired_pose(target)
+    sensor = ExactSensor()
+    desired = sensor.observe(target, T_des).features
+    T = T_des * SE3.Trans(0.02, -0.01, -0.06) * SE3.RPY(0.04, -0.03, 0.08)
+    current = sensor.observe(target, T).features
+    z = target.corners_camera(T)[:, 2] * 1.05  # a 5 % depth error, as after estimation
+    return target, T_des, current, desired, DepthEstimate(z, z.copy())
+
+
+def law_steps(calls: int = 2000, repeats: int = 9) -> dict[str, float]:
+    """Single-scene steps (us): the compiled default and the NumPy reference of both laws."""
+    from .control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS
+    from .features import FeatureSet
+
+    _, _, cur, des, dep = _scene()
+    law, ibvs = PartiallyDecoupledIBVS(), ClassicalIBVS()
+    pc, pd, pz = FeatureSet(points=cur.points), FeatureSet(points=des.points), DepthEstimate(dep.points)
+    out = {}
+    for name, lw, args in (("proposed", law, (cur, des, dep)), ("ibvs", ibvs, (pc, pd, pz))):
+        for engine in ("auto", "reference"):
+            lw.engine = engine
+            n = calls if engine == "auto" else max(200, calls // 10)
+            out[f"{name}_step_us" + ("" if engine == "auto" else "_reference")] = 1e6 * _per_call(lambda: lw.step(*args), n, repeats)
+        lw.engine = "auto"
+    return out
+
+
+def batched_steps(n_scenes: int = 10_000, repeats: int = 7) -> dict[str, float]:
+    """The compiled batched laws on ``n_scenes`` distinct scenes, us per scene-step."""
+    from .control import ClassicalIBVS, PartiallyDecoupledIBVS, kernels
+    from .sim import Envelope, ExactSensor
+
+    target, T_des, _, des, _ = _scene()
+    rng = np.random.default_rng(0)
+    sensor = ExactSensor()
+    views = []
+    while len(views) < 256:
+        T = Envelope().sample(rng, target, T_des)[1]
+        views.append((sensor.observe(target, T).features, target.corners_camera(T)[:, 2]))
+    pick = rng.integers(0, len(views), n_scenes)
+    P = np.stack([views[i][0].points for i in pick])
+    L = np.stack([views[i][0].lines for i in pick])
+    Zp = np.stack([views[i][1] for i in pick])
+    Zl = Zp.copy()
+    Pd, Ld, Sd = (np.ascontiguousarray(np.repeat(a[None], n_scenes, 0)) for a in (des.points, des.lines, des.area_values()))
+    law, ibvs = PartiallyDecoupledIBVS(), ClassicalIBVS()
+    ar, prm = law.areas_array(des.areas), law.kernel_params()
+    out_p, sw = np.empty((n_scenes, kernels.P_OUT)), np.empty((n_scenes, 1))
+    out_i = np.empty((n_scenes, kernels.I_OUT))
+    fp = lambda: kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, out_p, sw)  # noqa: E731
+    fi = lambda: kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), out_i)  # noqa: E731
+    return {
+        "batched_scene_step_us": 1e6 * _per_call(fp, 1, repeats) / n_scenes,
+        "batched_ibvs_scene_step_us": 1e6 * _per_call(fi, 1, repeats) / n_scenes,
+    }
+
+
+def vision_and_render(frames: int = 12) -> dict[str, float]:
+    """ms per frame: render, full-frame extraction, closed-loop extraction (track)."""
+    import cv2
+
+    from .sim import Envelope
+    from .sim.render import RenderSettings, render
+    from .vision import Camera
+    from .vision.extract import extract, track
+
+    cam = Camera.Example()
+    target, T_des, *_ = _scene()
+    rng = np.random.default_rng(1)
+    poses = [Envelope().sample(rng, target, T_des)[1] for _ in range(frames)]
+    settings = RenderSettings()
+    n_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        render(target, poses[0], cam, settings, rng)  # warm-up: the distortion maps
+        t_r, t_f, t_t = [], [], []
+        for T in poses:
+            t0 = time.perf_counter()
+            img = render(target, T, cam, settings, rng)
+            t_r.append(time.perf_counter() - t0)
+            P = target.corners_camera(T)
+            uv = cam.project(P[:, :2] / P[:, 2:3])
+            t0 = time.perf_counter()
+            extract(img, cam)
+            t_f.append(time.perf_counter() - t0)
+            guess = uv + rng.normal(0, 5, uv.shape)  # a prediction good to ~5 px, as in the loop
+            t0 = time.perf_counter()
+            track(img, cam, guess)
+            t_t.append(time.perf_counter() - t0)
+    finally:
+        cv2.setNumThreads(n_threads)
+    return {"render_frame_ms": 1e3 * float(np.median(t_r)), "vision_full_frame_ms": 1e3 * float(np.median(t_f)), "vision_frame_ms": 1e3 * float(np.median(t_t))}
+
+
+def feature_loops(runs: int = 40, repeats: int = 3, batch_scenes: int = 2000) -> dict[str, float]:
+    """Servo steps per second of the feature-level closed loop: one scene at a time
+    (``run_loop``) and N scenes at once (``sim.batch.run_batch``), one core."""
+    from .control import PartiallyDecoupledIBVS, Thresholds, TriangulationDepthEstimator
+    from .sim import Envelope, ExactSensor, IdealMover, run_loop
+    from .sim.batch import run_batch
+
+    target, T_des, *_ = _scene()
+    rng = np.random.default_rng(2)
+    starts = [Envelope().sample(rng, target, T_des)[1] for _ in range(runs)]
+    law = PartiallyDecoupledIBVS(thresholds=Thresholds.preset("tight"))
+
+    def loops() -> int:
+        n = 0
+        for i, T0 in enumerate(starts):
+            r = run_loop(law, target, T_des, T0, ExactSensor(noise_px=0.3, rng=np.random.default_rng(i)), IdealMover(), TriangulationDepthEstimator())
+            n += r.steps + 1
+        return n
+
+    loops()
+    ts, n = [], 0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        n = loops()
+        ts.append(time.perf_counter() - t0)
+    many = [Envelope().sample(rng, target, T_des)[1] for _ in range(batch_scenes)]
+    run_batch(law, target, T_des, many[:8], noise_px=0.3, seeds=range(8))
+    tb, nb = [], 0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        b = run_batch(law, target, T_des, many, noise_px=0.3, seeds=range(batch_scenes))
+        tb.append(time.perf_counter() - t0)
+        nb = int((b.steps + b.moved).sum())
+    return {"feature_sim_steps_per_s": n / float(np.median(ts)), "batched_world_steps_per_s": nb / float(np.median(tb))}
+
+
+def campaign_rate(trials: int = 120, workers: int | None = None) -> dict[str, float]:
+    """Trials per minute of ``sensiservo campaign`` defaults, and of the batched engine
+    (``--mover ideal --engine batch``, one process)."""
+    from .sim import campaign as cp
+
+    workers = workers or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    warm = cp.CampaignConfig(trials=1)
+    cp.run_trial(warm, cp.make_trial(warm, 0))  # imports, robot model, compiled kernels
+
+    def rate(cfg, **kw) -> float:
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "c"
+            todo = cp.open_campaign(cfg, out)
+            t0 = time.perf_counter()
+            cp.execute(cfg, out, todo, **kw)
+            return 60.0 * cfg.trials / (time.perf_counter() - t0)
+
+    return {
+        "campaign_trials_per_min": rate(cp.CampaignConfig(trials=trials), workers=workers),
+        "campaign_batch_ideal_trials_per_min": rate(cp.CampaignConfig(trials=5 * trials, mover="ideal", methods=("proposed", "ibvs")), engine="batch"),
+    }
+
+
+def mvtb_reference() -> dict | None:
+    """MVTB's IBVS step measured now, if MVTB is installed (``pip install --no-deps
+    machinevision-toolbox-python``) and ``benchmarks/bench_mvtb.py`` is beside the package
+    (a source checkout); else None. MVTB is never a dependency."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_mvtb.py"
+    if not path.exists():
+        return None
+    spec = importlib.util.spec_from_file_location("bench_mvtb", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.measure()
+
+
+def measure(quick: bool = False, on_stage: Callable[[str], None] | None = None) -> dict:
+    """Every figure: the contract keys (:data:`KEYS`) plus the extra ones the table shows."""
+    stage = on_stage or (lambda s: None)
+    k = 0.25 if quick else 1.0
+    res: dict = {}
+    stage("single-scene law steps")
+    res.update(law_steps(calls=int(2000 * k) or 100))
+    stage("batched law steps (N = 10,000)")
+    res.update(batched_steps())
+    stage("rendering and vision")
+    res.update(vision_and_render(frames=max(4, int(12 * k))))
+    stage("feature-level closed loops")
+    res.update(feature_loops(runs=max(8, int(40 * k)), batch_scenes=max(200, int(2000 * k))))
+    stage("campaigns")
+    res.update(campaign_rate(trials=max(24, int(120 * k))))
+    stage("MVTB reference (optional)")
+    m = mvtb_reference()
+    if m is not None:
+        res["mvtb_ibvs_step_us"], res["mvtb_ibvs_sim_step_us"], res["mvtb_version"] = m["mvtb_ibvs_step_us"], m["mvtb_ibvs_sim_step_us"], m["mvtb_version"]
+    res["machine"] = machine()
+    return res
