@@ -111,3 +111,16 @@ def test_run_end_to_end_on_rendered_images(tmp_path):
         img = cv2.imread(str(p))
         assert img is not None and img.shape[0] > 200 and img.shape[1] > 200, p
     assert (out / "log.csv").read_text().count("\n") > 10
+
+
+def test_bench_json_contract():
+    """`sensiservo bench --json` prints exactly the contract keys, finite positive figures (a
+    smoke run: the speed targets themselves live in docs/performance.md, not in a timed test)."""
+    r = run("bench", "--quick", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    keys = ["proposed_step_us", "ibvs_step_us", "batched_scene_step_us", "vision_frame_ms", "render_frame_ms", "feature_sim_steps_per_s", "campaign_trials_per_min"]
+    assert list(d) == keys + ["machine"]
+    for k in keys:
+        assert isinstance(d[k], float) and 0 < d[k] < float("inf"), k
+    assert isinstance(d["machine"], str) and "cores" in d["machine"]

@@ -215,7 +215,7 @@ def feature_loops(runs: int = 40, repeats: int = 3, batch_scenes: int = 2000) ->
     return {"feature_sim_steps_per_s": n / float(np.median(ts)), "batched_world_steps_per_s": nb / float(np.median(tb))}
 
 
-def campaign_rate(trials: int = 120, workers: int | None = None) -> dict[str, float]:
+def campaign_rate(trials: int = 300, workers: int | None = None) -> dict[str, float]:
     """Trials per minute of ``sensiservo campaign`` defaults, and of the batched engine
     (``--mover ideal --engine batch``, one process)."""
     from .sim import campaign as cp
@@ -267,7 +267,7 @@ def measure(quick: bool = False, on_stage: Callable[[str], None] | None = None) 
     stage("feature-level closed loops")
     res.update(feature_loops(runs=max(8, int(40 * k)), batch_scenes=max(200, int(2000 * k))))
     stage("campaigns")
-    res.update(campaign_rate(trials=max(24, int(120 * k))))
+    res.update(campaign_rate(trials=max(40, int(300 * k))))
     stage("MVTB reference (optional)")
     m = mvtb_reference()
     if m is not None:
