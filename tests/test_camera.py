@@ -1,6 +1,5 @@
 """Camera model: OpenCV round trip over the whole image, and the distortion formula."""
 
-import cv2
 import numpy as np
 import pytest
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from groundtruth import project, random_rectangle, rectangle_truth
 
-from sensiservo.control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, StepLimits, Thresholds, kernels
+from sensiservo.control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, StepLimits, kernels
 from sensiservo.control.base import pinv_checked
 from sensiservo.features import RECTANGLE_AREAS_ALL, FeatureSet
 
