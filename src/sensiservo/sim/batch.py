@@ -163,12 +163,12 @@ class _BatchSensor:
 
     def __init__(self, target: RectangleTarget, camera: Camera, noise_px: float, rngs, believed):
         self.target, self.camera, self.noise_px, self.rngs = target, camera, float(noise_px), rngs
-        self.believed = believed
+        # scenes with the same believed intrinsics are normalized in one OpenCV call
         keys = [None if b is None else (b.fx, b.fy, b.cx, b.cy, tuple(b.distortion)) for b in believed]
-        self.groups: dict = {}
-        for s, k in enumerate(keys):
-            self.groups.setdefault(k, []).append(s)
-        self.groups = {k: np.array(v) for k, v in self.groups.items()}
+        ids: dict = {}
+        self.group = np.array([ids.setdefault(k, len(ids)) for k in keys], dtype=int)
+        first = {g: s for s, g in reversed(list(enumerate(self.group)))}
+        self.group_camera = [believed[first[g]] or camera for g in range(len(ids))]
         self.X = target.corners()
 
     def observe(self, T: np.ndarray, idx: np.ndarray):
@@ -198,16 +198,11 @@ class _BatchSensor:
             for i in np.flatnonzero(seen):  # each scene's own stream, in the single loop's order
                 uv[i] = uv[i] + self.rngs[idx[i]].normal(0.0, self.noise_px, (n, 2))
         xy = np.full_like(uv, np.nan)
-        scene_key = {}
-        for key, members in self.groups.items():
-            for s in members:
-                scene_key[s] = key
-        by_key: dict = {}
-        for i in np.flatnonzero(seen):
-            by_key.setdefault(scene_key[idx[i]], []).append(i)
-        for key, rows in by_key.items():
-            b = self.believed[idx[rows[0]]] or cam
-            xy[rows] = b.normalize(uv[rows].reshape(-1, 2)).reshape(-1, n, 2)
+        rows = np.flatnonzero(seen)
+        g = self.group[idx[rows]]
+        for gid in np.unique(g):
+            r = rows[g == gid]
+            xy[r] = self.group_camera[gid].normalize(uv[r].reshape(-1, 2)).reshape(-1, n, 2)
         lines = np.full_like(xy, np.nan)
         if seen.any():
             c = xy[seen]
