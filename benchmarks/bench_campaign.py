@@ -13,23 +13,13 @@ shared: compare the lines of one run, not absolute numbers across runs.
 from __future__ import annotations
 
 import argparse
-import tempfile
-import time
-from pathlib import Path
 
+from sensiservo.bench import campaign_time
 from sensiservo.sim import campaign as cp
 
 
 def bench(cfg: cp.CampaignConfig, workers: int) -> tuple[float, int]:
-    with tempfile.TemporaryDirectory() as d:
-        out = Path(d) / "c"
-        todo = cp.open_campaign(cfg, out)
-        t0 = time.perf_counter()
-        cp.execute(cfg, out, todo, workers=workers)
-        dt = time.perf_counter() - t0
-        rows = cp.read_results(out / "results.csv", cfg.methods)
-    assert len(rows) == cfg.trials * len(cfg.methods)
-    return dt, sum(1 for r in rows if r["status"] != "ok")
+    return campaign_time(cfg, workers=workers)
 
 
 def main():

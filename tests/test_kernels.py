@@ -234,8 +234,8 @@ def test_plain_python_kernel_equals_compiled(rng):
 
 def test_no_jit_environment_falls_back():
     code = (
-        "from sensiservo.control import kernels, PartiallyDecoupledIBVS;"
-        "import sensiservo.control.base as b; print(kernels.JIT, b.JIT)"
+        "from sensiservo.control import kernels;"
+        "print(kernels.JIT, kernels.use_kernel('auto'))"
     )
     env = {**os.environ, "SENSISERVO_NO_JIT": "1"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()

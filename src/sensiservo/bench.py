@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ANCHORS", "KEYS", "measure", "machine"]
+__all__ = ["ANCHORS", "KEYS", "measure", "machine", "law_steps", "batched_steps", "vision_and_render", "feature_loops", "campaign_time", "campaign_rate"]
 
 KEYS = (
     "proposed_step_us",
@@ -143,7 +143,8 @@ def batched_steps(n_scenes: int = 10_000, repeats: int = 7) -> dict[str, float]:
 
 
 def vision_and_render(frames: int = 12) -> dict[str, float]:
-    """ms per frame: render, full-frame extraction, closed-loop extraction (track)."""
+    """ms per frame: render, full-frame extraction, closed-loop extraction (track); and their
+    largest corner errors (px) against the true projection."""
     import cv2
 
     from .sim import Envelope
@@ -160,7 +161,7 @@ def vision_and_render(frames: int = 12) -> dict[str, float]:
     cv2.setNumThreads(1)
     try:
         render(target, poses[0], cam, settings, rng)  # warm-up: the distortion maps
-        t_r, t_f, t_t = [], [], []
+        t_r, t_f, t_t, e_f, e_t = [], [], [], [], []
         for T in poses:
             t0 = time.perf_counter()
             img = render(target, T, cam, settings, rng)
@@ -168,15 +169,23 @@ def vision_and_render(frames: int = 12) -> dict[str, float]:
             P = target.corners_camera(T)
             uv = cam.project(P[:, :2] / P[:, 2:3])
             t0 = time.perf_counter()
-            extract(img, cam)
+            ex = extract(img, cam)
             t_f.append(time.perf_counter() - t0)
             guess = uv + rng.normal(0, 5, uv.shape)  # a prediction good to ~5 px, as in the loop
             t0 = time.perf_counter()
-            track(img, cam, guess)
+            tr = track(img, cam, guess)
             t_t.append(time.perf_counter() - t0)
+            e_f.append(np.abs(ex.corners_px - uv).max() if ex.found else np.inf)
+            e_t.append(np.abs(tr.corners_px - uv).max() if tr.found else np.inf)
     finally:
         cv2.setNumThreads(n_threads)
-    return {"render_frame_ms": 1e3 * float(np.median(t_r)), "vision_full_frame_ms": 1e3 * float(np.median(t_f)), "vision_frame_ms": 1e3 * float(np.median(t_t))}
+    return {
+        "render_frame_ms": 1e3 * float(np.median(t_r)),
+        "vision_full_frame_ms": 1e3 * float(np.median(t_f)),
+        "vision_frame_ms": 1e3 * float(np.median(t_t)),
+        "vision_full_frame_max_corner_err_px": float(max(e_f)),
+        "vision_frame_max_corner_err_px": float(max(e_t)),
+    }
 
 
 def feature_loops(runs: int = 40, repeats: int = 3, batch_scenes: int = 2000) -> dict[str, float]:
@@ -215,6 +224,23 @@ def feature_loops(runs: int = 40, repeats: int = 3, batch_scenes: int = 2000) ->
     return {"feature_sim_steps_per_s": n / float(np.median(ts)), "batched_world_steps_per_s": nb / float(np.median(tb))}
 
 
+def campaign_time(cfg, **execute_kw) -> tuple[float, int]:
+    """Wall time (s) of one complete campaign ``cfg`` through ``campaign.execute`` into a
+    temporary folder (pool start-up, trials and CSV writes; not the summary), and its failed rows."""
+    from .sim import campaign as cp
+
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "c"
+        todo = cp.open_campaign(cfg, out)
+        t0 = time.perf_counter()
+        cp.execute(cfg, out, todo, **execute_kw)
+        dt = time.perf_counter() - t0
+        rows = cp.read_results(out / "results.csv", cfg.methods)
+    if len(rows) != cfg.trials * len(cfg.methods):
+        raise RuntimeError(f"campaign wrote {len(rows)} rows, expected {cfg.trials * len(cfg.methods)}")
+    return dt, sum(1 for r in rows if r["status"] != "ok")
+
+
 def campaign_rate(trials: int = 300, workers: int | None = None) -> dict[str, float]:
     """Trials per minute of ``sensiservo campaign`` defaults, and of the batched engine
     (``--mover ideal --engine batch``, one process)."""
@@ -225,12 +251,7 @@ def campaign_rate(trials: int = 300, workers: int | None = None) -> dict[str, fl
     cp.run_trial(warm, cp.make_trial(warm, 0))  # imports, robot model, compiled kernels
 
     def rate(cfg, **kw) -> float:
-        with tempfile.TemporaryDirectory() as d:
-            out = Path(d) / "c"
-            todo = cp.open_campaign(cfg, out)
-            t0 = time.perf_counter()
-            cp.execute(cfg, out, todo, **kw)
-            return 60.0 * cfg.trials / (time.perf_counter() - t0)
+        return 60.0 * cfg.trials / campaign_time(cfg, **kw)[0]
 
     return {
         "campaign_trials_per_min": rate(cp.CampaignConfig(trials=trials), workers=workers),

@@ -18,7 +18,7 @@ import numpy as np
 from ..features import FeatureError, FeatureSet
 from .depth import DepthEstimate
 from .errors import ServoInputError
-from .kernels import JIT
+from .kernels import use_kernel
 from .limits import StepLimits, Thresholds, limit_step
 
 __all__ = ["ServoInputError", "MatrixReport", "StepDiagnostics", "StepResult", "ServoLaw", "pinv_checked", "pinv_columns3"]
@@ -160,17 +160,14 @@ class ServoLaw(ABC):
 
     def step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:
         """One control step. Raises :class:`ServoInputError` (no motion) on bad input."""
-        engine = self.engine
-        if engine == "kernel" or (engine == "auto" and JIT):
+        if use_kernel(self.engine):
             res = self._fast_step(current, desired, depth)
             if res is not None:
                 return res
-        elif engine not in ("auto", "reference"):
-            raise ValueError(f"{self.name}: engine must be 'auto', 'kernel' or 'reference', got {engine!r}")
         return self._reference_step(current, desired, depth)
 
     def _finish(self, twist: np.ndarray, scale: float, converged: bool, diag: StepDiagnostics) -> StepResult:
-        """Wrap a kernel's limited twist like :meth:`_reference_step` does."""
+        """The result of a step (either engine): the limited twist and the limit's note."""
         if converged:
             return StepResult(twist=twist, diagnostics=diag, converged=True)
         diag.limited, diag.limit_scale = scale < 1.0, scale
@@ -187,9 +184,5 @@ class ServoLaw(ABC):
         if not np.all(np.isfinite(twist)):
             raise ServoInputError(f"{self.name} produced a non-finite command: {twist}")
         if self.is_converged(err, diag):
-            return StepResult(twist=np.zeros(6), diagnostics=diag, converged=True)
-        twist, scale = limit_step(twist, self.limits)
-        diag.limited, diag.limit_scale = scale < 1.0, scale
-        if scale < 1.0:
-            diag.notes.append(f"step scaled by {scale:.3f} to respect the per-axis limits")
-        return StepResult(twist=twist, diagnostics=diag, converged=False)
+            return self._finish(np.zeros(6), 1.0, True, diag)
+        return self._finish(*limit_step(twist, self.limits), False, diag)

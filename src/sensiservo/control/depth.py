@@ -31,6 +31,7 @@ import numpy as np
 from spatialmath import SE3
 
 from ..features import FeatureSet, line_difference
+from . import kernels
 from .errors import ServoInputError
 
 __all__ = [
@@ -311,13 +312,9 @@ class TriangulationDepthEstimator(DepthEstimator):
         return n / np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
 
     def _observe(self, before, after, motion):
-        from . import kernels
-
         self._window(after.n_points, after.n_lines)
         Rm, tm = motion.R, motion.t
-        if self.engine not in ("auto", "kernel", "reference"):
-            raise ValueError(f"engine must be 'auto', 'kernel' or 'reference', got {self.engine!r}")
-        if self.engine == "kernel" or (self.engine == "auto" and kernels.JIT):
+        if kernels.use_kernel(self.engine):
             n, m = after.n_points, after.n_lines
             zp, okp, z0, lt, okl = np.empty(n), np.empty(n, bool), np.empty(m), np.empty(m), np.empty(m, bool)
             self._count, status, baseline = kernels.triangulation_update(

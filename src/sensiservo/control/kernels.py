@@ -35,6 +35,7 @@ import numpy as np
 
 __all__ = [
     "JIT",
+    "use_kernel",
     "STATUS_OK",
     "STATUS_ILL",
     "STATUS_BAD_INPUT",
@@ -76,6 +77,16 @@ except ImportError:  # pragma: no cover - exercised by the SENSISERVO_NO_JIT=1 t
 # reference path (eigh of the Gram matrix up to 1e6, SVD beyond) answers. Typical values in
 # servoing are 4-12 (proposed) and 10-100 (IBVS).
 MAX_COND = 1e4
+
+def use_kernel(engine: str) -> bool:
+    """Whether an object with this ``engine`` setting runs its kernel: ``"kernel"`` always,
+    ``"auto"`` when numba compiled it, ``"reference"`` never; anything else is a ValueError."""
+    if engine == "auto":
+        return JIT
+    if engine in ("kernel", "reference"):
+        return engine == "kernel"
+    raise ValueError(f"engine must be 'auto', 'kernel' or 'reference', got {engine!r}")
+
 
 STATUS_OK = 0.0  # solved here
 STATUS_ILL = 1.0  # a Gram matrix is singular or too ill-conditioned: use the SVD path

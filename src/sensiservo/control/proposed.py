@@ -218,12 +218,12 @@ class PartiallyDecoupledIBVS(ServoLaw):
         gain_w = o[K.P_GAIN]
         diag.gain_rotation = gain_w
         if gain_w < self.gain_rotation:
-            diag.monitor.append(
-                f"|v_caw| = {1e3 * o[K.P_NCAW]:.1f} mm > {1e3 * self.monitor_limit:.1f} mm: "
-                f"lambda_w T_c reduced from {self.gain_rotation:.3g} to {gain_w:.3g}"
-            )
+            diag.monitor.append(self._monitor_note(o[K.P_NCAW], gain_w))
         diag.parts = {"w": out[K.P_W : K.P_W + 3], "v_cap": out[K.P_VCAP : K.P_VCAP + 3], "v_caw": out[K.P_VCAW : K.P_VCAW + 3], "S_w": sw}
         return self._finish(out[:6], o[K.P_SCALE], o[K.P_CONV] != 0.0, diag)
+
+    def _monitor_note(self, n_caw: float, gain_w: float) -> str:
+        return f"|v_caw| = {1e3 * n_caw:.1f} mm > {1e3 * self.monitor_limit:.1f} mm: lambda_w T_c reduced from {self.gain_rotation:.3g} to {gain_w:.3g}"
 
     def validate(self, current, desired, depth) -> None:
         super().validate(current, desired, depth)
@@ -254,10 +254,7 @@ class PartiallyDecoupledIBVS(ServoLaw):
             alpha = self.monitor_limit / n_caw  # v_caw is linear in w, so this is exactly "until it fits"
             w, v_caw = alpha * w, alpha * v_caw
             gain_w *= alpha
-            diag.monitor.append(
-                f"|v_caw| = {1e3 * n_caw:.1f} mm > {1e3 * self.monitor_limit:.1f} mm: "
-                f"lambda_w T_c reduced from {self.gain_rotation:.3g} to {gain_w:.3g}"
-            )
+            diag.monitor.append(self._monitor_note(n_caw, gain_w))
         v_cap, S_w = position(w)
         diag.gain_rotation = gain_w
         diag.parts.update(w=w, v_cap=v_cap, v_caw=v_caw, S_w=S_w)

@@ -24,7 +24,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .geometry import line_difference, line_through, point_line_distance
+from .geometry import area_distances, line_difference, polygon_lines
 
 __all__ = ["FeatureSet", "FeatureError", "RECTANGLE_AREAS"]
 
@@ -80,8 +80,7 @@ class FeatureSet:
     def from_corners(cls, corners: ArrayLike, areas: tuple[tuple[int, int, int], ...] = RECTANGLE_AREAS) -> "FeatureSet":
         """Points = the corners; line ``j`` through corners ``j`` and ``j+1`` (closed polygon)."""
         c = np.asarray(corners, dtype=float).reshape(-1, 2)
-        rho, theta = line_through(c, np.roll(c, -1, axis=0))
-        return cls(points=c, lines=np.column_stack([rho, theta]), areas=areas)
+        return cls(points=c, lines=polygon_lines(c), areas=areas)
 
     @property
     def n_points(self) -> int:
@@ -93,14 +92,7 @@ class FeatureSet:
 
     @cached_property
     def _distances(self) -> tuple[np.ndarray, np.ndarray]:
-        if not self.areas:
-            return np.zeros(0), np.zeros(0)
-        a = np.array(self.areas)
-        p = self.points[a[:, 0]]
-        l1, l2 = self.lines[a[:, 1]], self.lines[a[:, 2]]
-        d1 = point_line_distance(p[:, 0], p[:, 1], l1[:, 0], l1[:, 1])
-        d2 = point_line_distance(p[:, 0], p[:, 1], l2[:, 0], l2[:, 1])
-        return d1, d2
+        return area_distances(self.points, self.lines, self.areas)
 
     def distances(self) -> tuple[np.ndarray, np.ndarray]:
         """The two point-to-line distances ``(d1, d2)`` of each area (eq. 13), each ``(k,)``.

@@ -25,6 +25,8 @@ __all__ = [
     "neighbour_points",
     "point_line_distance",
     "line_difference",
+    "polygon_lines",
+    "area_distances",
 ]
 
 
@@ -148,3 +150,23 @@ def line_difference(lines: ArrayLike, reference: ArrayLike) -> tuple[np.ndarray,
     drho = np.where(flip, l[..., 0] + r[..., 0], l[..., 0] - r[..., 0])
     dth = np.where(flip, wrap_angle(dth - np.pi), dth)
     return drho, dth
+
+
+def polygon_lines(corners: ArrayLike) -> np.ndarray:
+    """Lines ``(rho, theta)`` of a closed polygon: line ``j`` through corners ``j`` and ``j + 1``.
+
+    ``corners (..., n, 2)`` gives ``(..., n, 2)``, so N polygons are done in one call.
+    """
+    c = np.asarray(corners, dtype=float)
+    rho, theta = line_through(c, np.roll(c, -1, axis=-2))
+    return np.stack([rho, theta], axis=-1)
+
+
+def area_distances(points: np.ndarray, lines: np.ndarray, areas) -> tuple[np.ndarray, np.ndarray]:
+    """The two distances ``(d1, d2)`` (eq. 13) of each area ``(point, line_a, line_b)`` (eq. 17),
+    for ``points (..., n, 2)`` and ``lines (..., m, 2)``; each result ``(..., k)``."""
+    a = np.asarray(areas, dtype=int).reshape(-1, 3)
+    p, l1, l2 = points[..., a[:, 0], :], lines[..., a[:, 1], :], lines[..., a[:, 2], :]
+    d1 = point_line_distance(p[..., 0], p[..., 1], l1[..., 0], l1[..., 1])
+    d2 = point_line_distance(p[..., 0], p[..., 1], l2[..., 0], l2[..., 1])
+    return d1, d2

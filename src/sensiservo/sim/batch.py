@@ -31,9 +31,9 @@ from spatialmath import SE3
 from ..control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, ServoLaw, TriangulationDepthEstimator, kernels
 from ..control.depth import DepthReport
 from ..features import FeatureSet
-from ..features.geometry import line_through, point_line_distance
+from ..features.geometry import area_distances, polygon_lines
 from ..vision import Camera
-from .loop import PAPER_ACTIVE_STEP_MM
+from .loop import PAPER_ACTIVE_STEP_MM, border_px, moved_points
 from .scene import RectangleTarget
 
 __all__ = ["BATCH_METHODS", "BatchResult", "run_batch", "se3_exp", "se3_matrices"]
@@ -77,15 +77,6 @@ def se3_exp(tw: np.ndarray) -> np.ndarray:
     T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
     T[zero] = np.eye(4)
     return T
-
-
-def _inv(T: np.ndarray) -> np.ndarray:
-    Ti = np.zeros_like(T)
-    Rt = np.swapaxes(T[:, :3, :3], 1, 2)
-    Ti[:, :3, :3] = Rt
-    Ti[:, :3, 3] = -np.einsum("nij,nj->ni", Rt, T[:, :3, 3])
-    Ti[:, 3, 3] = 1.0
-    return Ti
 
 
 @dataclass
@@ -186,7 +177,7 @@ class _BatchSensor:
             Pf = P[front]
             uv[front] = cam.project((Pf[..., :2] / Pf[..., 2:3]).reshape(-1, 2)).reshape(-1, n, 2)
         with np.errstate(invalid="ignore"):
-            border = np.minimum.reduce([uv[..., 0].min(1) + 0.5, cam.width - 0.5 - uv[..., 0].max(1), uv[..., 1].min(1) + 0.5, cam.height - 0.5 - uv[..., 1].max(1)])
+            border = border_px(uv, cam)
         border[behind] = -np.inf
         reason = [None] * k
         for i in np.flatnonzero(behind):
@@ -205,9 +196,7 @@ class _BatchSensor:
             xy[r] = self.group_camera[gid].normalize(uv[r].reshape(-1, 2)).reshape(-1, n, 2)
         lines = np.full_like(xy, np.nan)
         if seen.any():
-            c = xy[seen]
-            rho, theta = line_through(c, np.roll(c, -1, axis=1))
-            lines[seen] = np.stack([rho, theta], axis=-1)
+            lines[seen] = polygon_lines(xy[seen])
         return xy, lines, border, reason
 
 
@@ -219,15 +208,6 @@ def _law_inputs(law: ServoLaw):
     if isinstance(law, ClassicalIBVS):
         return "ibvs"
     raise ValueError(f"run_batch: no batched kernel for the {law.name!r} law; batched methods: {', '.join(BATCH_METHODS)}")
-
-
-def _areas(areas, P: np.ndarray, L: np.ndarray) -> np.ndarray:
-    """Area sizes ``(k, n_areas)`` as ``FeatureSet.area_values`` (eq. 17)."""
-    if not areas:
-        return np.zeros((len(P), 0))
-    a = np.array(areas)
-    p, l1, l2 = P[:, a[:, 0]], L[:, a[:, 1]], L[:, a[:, 2]]
-    return point_line_distance(p[..., 0], p[..., 1], l1[..., 0], l1[..., 1]) * point_line_distance(p[..., 0], p[..., 1], l2[..., 0], l2[..., 1])
 
 
 def run_batch(
@@ -275,8 +255,8 @@ def run_batch(
     rngs = [np.random.default_rng(s) for s in seeds] if noise_px > 0 else None  # ~50 us each: only when drawn
     sensor = _BatchSensor(target, camera, noise_px, rngs, believed)
     E = np.stack([np.eye(4) if e is None else np.asarray(e.A, float) for e in he])
+    Einv = np.stack([np.eye(4) if e is None else np.asarray(e.inv().A, float) for e in he])
     has_E = np.array([e is not None for e in he])
-    Einv = _inv(E)
 
     out = BatchResult(
         converged=np.zeros(N, bool), steps=np.zeros(N, int), reason=["max_steps"] * N, poses=T.copy(),
@@ -291,7 +271,8 @@ def run_batch(
         if r is not None:
             out.reason[i], alive[i] = f"features_lost: at the desired pose: {r}", False
     areas = target.areas
-    Sd = _areas(areas, Pd, Ld)
+    d1, d2 = area_distances(Pd, Ld, areas)
+    Sd = d1 * d2  # FeatureSet.area_values of each scene's desired view
 
     def sense(idx, Tk):
         xy, lines, border, reason = sensor.observe(Tk, idx)
@@ -305,8 +286,8 @@ def run_batch(
     idx = all_idx[alive]
     P, L, ok = sense(idx, T[idx])
     idx, P, L = idx[ok], P[ok], L[ok]
-    n, m = target.corners().shape[0], 4
-    st = _Scenes(N, n, m, proto.window)
+    n = target.corners().shape[0]
+    st = _Scenes(N, n, n, proto.window)  # a closed polygon: as many lines as corners
     tri = _BatchTriangulation(proto, st)
     ar = PartiallyDecoupledIBVS.areas_array(areas)
     prm = law.kernel_params()
@@ -335,12 +316,8 @@ def run_batch(
         out.moved[idx] = True
         # the prediction gate, with the estimator's own (unscaled) depths
         zp = st.zp[idx]
-        pred_ok = np.all(np.isfinite(zp), axis=1)
-        Xc = np.concatenate([P, np.ones(P.shape[:2] + (1,))], axis=2) * zp[..., None]
-        Q = np.einsum("kci,kij->kcj", Xc - step[:, None, :3, 3], step[:, :3, :3])
-        pred_ok &= np.all(Q[..., 2] > 0, axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            predicted = Q[..., :2] / Q[..., 2:3]
+        predicted, front = moved_points(P, zp, step[:, :3, :3], step[:, :3, 3])
+        pred_ok = np.all(np.isfinite(zp), axis=1) & front
         P_new, L_new, ok = sense(idx, T[idx])
         if gate is not None:
             with np.errstate(invalid="ignore"):

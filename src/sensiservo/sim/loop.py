@@ -82,8 +82,14 @@ def true_corners_px(target: RectangleTarget, T_tc: SE3, camera: Camera) -> tuple
     if np.any(P[:, 2] <= 0):
         return None, -np.inf
     uv = camera.project(P[:, :2] / P[:, 2:3])
-    border = float(min(uv[:, 0].min() + 0.5, camera.width - 0.5 - uv[:, 0].max(), uv[:, 1].min() + 0.5, camera.height - 0.5 - uv[:, 1].max()))
-    return uv, border
+    return uv, float(border_px(uv, camera))
+
+
+def border_px(uv: np.ndarray, camera: Camera) -> np.ndarray:
+    """Smallest distance (px) of the points ``uv (..., n, 2)`` to the image border, ``(...)``
+    (< 0: a point is outside; pixel centres at integers, the border half a pixel out)."""
+    u, v = uv[..., 0], uv[..., 1]
+    return np.minimum.reduce([u.min(-1) + 0.5, camera.width - 0.5 - u.max(-1), v.min(-1) + 0.5, camera.height - 0.5 - v.max(-1)])
 
 
 def true_border_px(target: RectangleTarget, T_tc: SE3, camera: Camera) -> float:
@@ -173,11 +179,19 @@ def predict_points(before: FeatureSet, depth, motion: SE3) -> np.ndarray | None:
     estimated depths: ``x' = project(R^T (z m - t))``. None without (usable) depths."""
     if depth is None or len(depth.points) != before.n_points or not np.all(np.isfinite(depth.points)):
         return None
-    P = np.column_stack([before.points, np.ones(before.n_points)]) * depth.points[:, None]
-    Q = (P - motion.t) @ motion.R  # coordinates in the new camera frame: R^T (P - t)
-    if np.any(Q[:, 2] <= 0):
-        return None
-    return Q[:, :2] / Q[:, 2:3]
+    xy, ok = moved_points(before.points, depth.points, motion.R, motion.t)
+    return xy if ok else None
+
+
+def moved_points(points: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarray):
+    """Image points ``(..., n, 2)`` at depths ``z (..., n)`` seen again after the camera moved by
+    ``(R, t)`` (``(..., 3, 3)``, ``(..., 3)``: new frame in the old): ``project(R^T (z m - t))``.
+    Returns ``(points, in front)``, the second ``(...)`` bool (all points ahead of the camera)."""
+    P = np.concatenate([points, np.ones(points.shape[:-1] + (1,))], axis=-1) * z[..., None]
+    Q = np.einsum("...ci,...ij->...cj", P - t[..., None, :], R)  # coordinates in the new camera frame: R^T (P - t)
+    front = np.all(Q[..., 2] > 0, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return Q[..., :2] / Q[..., 2:3], front
 
 
 def run_loop(
