@@ -162,9 +162,9 @@ def test_ill_conditioned_goes_to_svd_path(rng):
     for eps, cond in ((1e-7, 1e6), (0.0, None)):
         th = np.arange(4) * eps
         fs = FeatureSet(points=cur.points, lines=np.column_stack([[0.1, 0.2, 0.3, 0.4], th]), areas=cur.areas)
-        out, sw = np.empty(kernels.P_OUT), np.empty(1)
+        out, sw = np.empty(kernels.PROPOSED.size), np.empty(1)
         kernels.proposed_step(fs.points, fs.lines, des.points, des.lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(fs.areas), law.kernel_params(), out, sw)
-        assert out[kernels.P_STATUS] == kernels.STATUS_ILL
+        assert out[kernels.PROPOSED.index("status")] == kernels.STATUS_ILL
         if cond is None:
             for engine in ("kernel", "reference"):
                 law.engine = engine
@@ -204,19 +204,19 @@ def test_batch_is_bit_equal_to_single_steps(rng):
     Zp = np.stack([s[2].points for s in scenes])
     Zl = np.stack([s[2].lines_z0 for s in scenes])
     ar, prm = law.areas_array(des.areas), law.kernel_params()
-    out, sw = np.empty((N, kernels.P_OUT)), np.empty((N, 1))
+    out, sw = np.empty((N, kernels.PROPOSED.size)), np.empty((N, 1))
     Pd, Ld, Sd = (np.repeat(a[None], N, 0) for a in (des.points, des.lines, des.area_values()))
     kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, out, sw)
-    o1, s1 = np.empty(kernels.P_OUT), np.empty(1)
+    o1, s1 = np.empty(kernels.PROPOSED.size), np.empty(1)
     for i in range(N):
         kernels.proposed_step(P[i], L[i], des.points, des.lines, des.area_values(), Zp[i], Zl[i], ar, prm, o1, s1)
         assert np.array_equal(out[i], o1) and np.array_equal(sw[i], s1)
     ibvs = ClassicalIBVS()
-    outi = np.empty((N, kernels.I_OUT))
+    outi = np.empty((N, kernels.IBVS.size))
     kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), outi)
     for i in range(N):
-        kernels.ibvs_step(P[i], des.points, Zp[i], *ibvs.kernel_params(), o1[: kernels.I_OUT])
-        assert np.array_equal(outi[i], o1[: kernels.I_OUT])
+        kernels.ibvs_step(P[i], des.points, Zp[i], *ibvs.kernel_params(), o1[: kernels.IBVS.size])
+        assert np.array_equal(outi[i], o1[: kernels.IBVS.size])
 
 
 @pytest.mark.skipif(not kernels.JIT, reason="numba not installed: the kernels already run as Python")
@@ -226,7 +226,7 @@ def test_plain_python_kernel_equals_compiled(rng):
     for _ in range(20):
         cur, des, dep = scene(rng)
         args = (cur.points, cur.lines, des.points, des.lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(cur.areas), law.kernel_params())
-        a, b = np.empty(kernels.P_OUT), np.empty(kernels.P_OUT)
+        a, b = np.empty(kernels.PROPOSED.size), np.empty(kernels.PROPOSED.size)
         kernels.proposed_step(*args, a, np.empty(1))
         kernels.proposed_step.py_func(*args, b, np.empty(1))
         np.testing.assert_allclose(a, b, atol=1e-14, rtol=0)
@@ -240,3 +240,45 @@ def test_no_jit_environment_falls_back():
     env = {**os.environ, "SENSISERVO_NO_JIT": "1"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+def test_scalar_helpers_equal_their_numpy_twins(rng):
+    """Each compiled feature formula against the NumPy function it names as its twin (the
+    NumPy functions are checked against finite differences of the projection elsewhere)."""
+    from sensiservo.control.proposed import L_lw, L_xv, L_xw
+    from sensiservo.features import line_difference
+    from sensiservo.features.distance import distance_rows
+    from sensiservo.features.point import point_rows
+
+    for _ in range(200):
+        x, y = rng.uniform(-0.6, 0.6, 2)
+        z, z0 = rng.uniform(0.3, 2.0, 2)
+        rho, rho_d = rng.uniform(0.0, 0.6, 2)
+        theta, theta_d = rng.uniform(-np.pi, np.pi, 2)
+        w = rng.normal(size=3)
+        e = rng.normal(size=2)
+        r = np.empty((2, 6))
+        kernels._point_rows(x, y, 1 / z, r)
+        np.testing.assert_allclose(r, point_rows(np.array([x]), np.array([y]), 1 / z)[0], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(kernels._point_rotation_rates(x, y, *w), L_xw(np.array([[x, y]])) @ w, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(kernels._xv_transpose(x, y, 1 / z, *e), L_xv(np.array([[x, y]]), np.array([z])).T @ e, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(kernels._lw_row(rho, theta), L_lw(np.array([[rho, theta]]))[0, :2], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(kernels._line_error(rho, theta, rho_d, theta_d), line_difference([rho, theta], [rho_d, theta_d]), rtol=0, atol=1e-15)
+        d, *row = kernels._distance_row(x, y, 1 / z, rho, np.cos(theta), np.sin(theta), 1 / z0)
+        ref = distance_rows(*(np.array([a]) for a in (x, y, z, rho, theta, z0, 0.0)))[0]
+        np.testing.assert_allclose(row, ref[:5], rtol=0, atol=1e-14)
+        assert ref[5] == 0.0
+        assert d == pytest.approx(rho - x * np.cos(theta) - y * np.sin(theta), abs=1e-15)
+
+
+def test_layout_views_and_pack():
+    lay = kernels.PROPOSED
+    out = np.arange(float(lay.size))
+    v = lay.view(out)
+    assert v.twist.tolist() == list(range(6)) and v.status == lay.size - 1
+    batch = np.vstack([out, out + 100])
+    assert kernels.PROPOSED.view(batch).gain.tolist() == [lay.index("gain"), lay.index("gain") + 100]
+    with pytest.raises(ValueError, match="missing"):
+        kernels.PROPOSED_PARAMS.pack(gain_w=1.0)
+    with pytest.raises(AttributeError):
+        v.no_such_field

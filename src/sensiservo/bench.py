@@ -132,8 +132,8 @@ def batched_steps(n_scenes: int = 10_000, repeats: int = 7) -> dict[str, float]:
     Pd, Ld, Sd = (np.ascontiguousarray(np.repeat(a[None], n_scenes, 0)) for a in (des.points, des.lines, des.area_values()))
     law, ibvs = PartiallyDecoupledIBVS(), ClassicalIBVS()
     ar, prm = law.areas_array(des.areas), law.kernel_params()
-    out_p, sw = np.empty((n_scenes, kernels.P_OUT)), np.empty((n_scenes, 1))
-    out_i = np.empty((n_scenes, kernels.I_OUT))
+    out_p, sw = np.empty((n_scenes, kernels.PROPOSED.size)), np.empty((n_scenes, 1))
+    out_i = np.empty((n_scenes, kernels.IBVS.size))
     fp = lambda: kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, out_p, sw)  # noqa: E731
     fi = lambda: kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), out_i)  # noqa: E731
     return {

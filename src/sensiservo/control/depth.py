@@ -31,6 +31,7 @@ import numpy as np
 from spatialmath import SE3
 
 from ..features import FeatureSet, line_difference
+from ..features.point import point_rows
 from . import kernels
 from .errors import ServoInputError
 
@@ -95,9 +96,9 @@ class DepthReport:
 
 def _rot_point(x, y, w):
     """Rotational part of the point rates, eq. (1) columns 4-6 (= L_xw w, eq. 23)."""
-    rx = x * y * w[0] - (1 + x * x) * w[1] + y * w[2]
-    ry = (1 + y * y) * w[0] - x * y * w[1] - x * w[2]
-    return rx, ry
+    x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+    r = point_rows(x.ravel(), y.ravel(), 0.0)[:, :, 3:] @ np.asarray(w, float)
+    return r[:, 0].reshape(x.shape), r[:, 1].reshape(x.shape)
 
 
 def point_depth_eq30(x, y, dx, dy, v, w) -> np.ndarray:

@@ -43,6 +43,7 @@ import cv2
 import numpy as np
 
 from ..features import FeatureError, FeatureSet
+from ..features.point import point_rows
 from .base import MatrixReport, ServoLaw, StepDiagnostics, pinv_checked
 from .depth import DepthEstimate
 from .errors import ServoInputError
@@ -62,8 +63,9 @@ def extended_interaction(x: float, y: float, Z: float) -> tuple[np.ndarray, np.n
     """``(L_v, L_vw)`` of the extended image coordinates ``(x, y, log Z)`` of a point at depth
     ``Z`` (m) imaged at ``(x, y)``: ``d/dt (x, y, log Z) = L_v v + L_vw w`` (Malis et al.
     1999; rows 1-2 are the point interaction matrix, row 3 is ``(dZ/dt) / Z``)."""
-    L_v = np.array([[-1.0, 0.0, x], [0.0, -1.0, y], [0.0, 0.0, -1.0]]) / Z
-    L_vw = np.array([[x * y, -(1.0 + x * x), y], [1.0 + y * y, -x * y, -x], [-y, x, 0.0]])
+    rows = point_rows(np.array([float(x)]), np.array([float(y)]), 1.0 / Z)[0]  # eq. (1)
+    L_v = np.vstack([rows[:, :3], [0.0, 0.0, -1.0 / Z]])
+    L_vw = np.vstack([rows[:, 3:], [-y, x, 0.0]])
     return L_v, L_vw
 
 

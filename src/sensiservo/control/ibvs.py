@@ -38,21 +38,20 @@ class ClassicalIBVS(ServoLaw):
         n = current.n_points
         if depth is None or n < 4 or (n, current.n_lines, current.areas) != (desired.n_points, desired.n_lines, desired.areas) or len(depth.points) != n:
             return None
-        out = np.empty(kernels.I_OUT)
+        out = np.empty(kernels.IBVS.size)
         kernels.ibvs_step(current.points, desired.points, depth.points, *self.kernel_params(), out)
-        if out[kernels.I_STATUS] != kernels.STATUS_OK:
+        if out[kernels.IBVS.index("status")] != kernels.STATUS_OK:
             return None  # SVD path: ill-conditioned (or rank-deficient: it raises), or bad depths
         return self._result_from_kernel(out, n, current, desired)
 
     def _result_from_kernel(self, out: np.ndarray, n: int, current: FeatureSet, desired: FeatureSet) -> StepResult:
-        K = kernels
-        e_point = float(out[K.I_EPOINT])
-        errors = {"point": e_point, "angle": 0.0, "rho": 0.0, "area": 0.0}
+        r = kernels.IBVS.view(out)
+        errors = {"point": r.e_point, "angle": 0.0, "rho": 0.0, "area": 0.0}
         if current.n_lines or current.areas:  # the other groups only when present (rare for IBVS)
             errors = current.error(desired).max_abs()
         diag = StepDiagnostics(errors=errors)
-        diag.matrices["L_x"] = MatrixReport((2 * n, 6), 6, float(out[K.I_COND]))
-        return self._finish(out[:6].copy(), float(out[K.I_SCALE]), bool(out[K.I_CONV]), diag)
+        diag.matrices["L_x"] = MatrixReport((2 * n, 6), 6, r.cond)
+        return self._finish(r.twist.copy(), r.scale, bool(r.converged), diag)
 
     def _command(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate, err: FeatureError, diag: StepDiagnostics) -> np.ndarray:
         L = point_L(current.points[:, 0], current.points[:, 1], depth.points)

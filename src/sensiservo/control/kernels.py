@@ -20,10 +20,13 @@ compiled by numba when it is installed:
 Without numba (or with ``SENSISERVO_NO_JIT=1``) the same functions run as plain Python:
 correct, slow; the laws then keep their NumPy reference path (:data:`JIT` tells which).
 
-Output layout of one proposed step (``OUT_*`` indices into a float64 vector): the limited
-twist, ``w`` (after the monitor), ``v_caw``, ``v_cap``, ``S_w`` of the first area, the
-effective ``lambda_w T_c``, ``|v_caw|`` before the monitor, the limit scale, converged flag,
-max |error| per group, the condition numbers of L_lw, L_xv and L_xsv, and a status.
+Results and parameters are float64 vectors laid out by :class:`Layout` (:data:`PROPOSED`,
+:data:`IBVS`, :data:`PROPOSED_PARAMS`); read them by name through ``Layout.view``.
+
+Every feature formula here is a small scalar helper citing its equation and naming its
+NumPy twin (``_point_rows`` <-> ``features.point.point_rows``, ``_distance_row`` <->
+``features.distance.distance_rows``, ...); docs/control.md has the table of which test
+holds each pair equal.
 """
 
 from __future__ import annotations
@@ -48,8 +51,11 @@ __all__ = [
     "triangulation_update",
     "triangulation_update_batch",
     "MAX_COND",
-    "P_OUT",
-    "I_OUT",
+    "Layout",
+    "ResultView",
+    "PROPOSED",
+    "IBVS",
+    "PROPOSED_PARAMS",
 ]
 
 try:  # numba is a core dependency; the fallback keeps a broken/missing install usable
@@ -92,21 +98,89 @@ STATUS_OK = 0.0  # solved here
 STATUS_ILL = 1.0  # a Gram matrix is singular or too ill-conditioned: use the SVD path
 STATUS_BAD_INPUT = 2.0  # a depth is not finite and > 0, or the result is not finite
 
-# proposed-step output layout
-P_TWIST, P_W, P_VCAW, P_VCAP = 0, 6, 9, 12
-P_SW, P_GAIN, P_NCAW, P_SCALE, P_CONV = 15, 16, 17, 18, 19
-P_EPOINT, P_EANGLE, P_ERHO, P_EAREA = 20, 21, 22, 23
-P_COND = 24  # 24, 25, 26: L_lw, L_xv, L_xsv
-P_STATUS = 27
-P_OUT = 28
+class Layout:
+    """Named slots of a kernel's float64 vector (a result row or a parameter vector).
 
-# IBVS-step output layout
-I_TWIST, I_SCALE, I_CONV, I_EPOINT, I_COND, I_STATUS = 0, 6, 7, 8, 9, 10
-I_OUT = 11
+    The one place that says where each quantity lives: the kernels index with the module
+    constants derived from it (numba needs plain integers), Python reads results through
+    :meth:`view`. ``Layout(twist=6, gain=1)`` puts ``twist`` at 0..5 and ``gain`` at 6.
 
-# the proposed kernel's parameter vector (built by PartiallyDecoupledIBVS._kernel_params)
-K_GAIN_W, K_GAIN_V, K_MONITOR, K_SIGN, K_MAX_T, K_MAX_R, K_T_ANGLE, K_T_POINT, K_T_AREA, K_MAX_COND = range(10)
-K_N = 10
+    >>> lay = Layout(twist=6, gain=1)
+    >>> lay.index("gain"), lay.size
+    (6, 7)
+    >>> lay.view(np.arange(7.0)).gain
+    6.0
+    """
+
+    def __init__(self, **sizes: int):
+        self.slots: dict[str, tuple[int, int]] = {}
+        off = 0
+        for name, n in sizes.items():
+            self.slots[name] = (off, n)
+            off += n
+        self.size = off
+
+    def index(self, name: str) -> int:
+        return self.slots[name][0]
+
+    def view(self, out: np.ndarray) -> "ResultView":
+        """Named read access to ``out`` (``(size,)`` or ``(N, size)``, the last axis laid out)."""
+        return ResultView(self, out)
+
+    def pack(self, **values) -> np.ndarray:
+        """A vector with every slot filled by name (all names required: nothing is guessed)."""
+        missing = set(self.slots) - set(values)
+        extra = set(values) - set(self.slots)
+        if missing or extra:
+            raise ValueError(f"Layout.pack: missing {sorted(missing)}, unknown {sorted(extra)}")
+        out = np.empty(self.size)
+        for name, v in values.items():
+            i, n = self.slots[name]
+            out[i : i + n] = v
+        return out
+
+
+class ResultView:
+    """Attribute access to a kernel result: a size-1 slot is a float (or an ``(N,)`` column
+    for a batch), a longer slot a view ``(n,)`` (or ``(N, n)``)."""
+
+    __slots__ = ("_layout", "_out")
+
+    def __init__(self, layout: Layout, out: np.ndarray):
+        self._layout = layout
+        self._out = out
+
+    def __getattr__(self, name: str):
+        try:
+            i, n = self._layout.slots[name]
+        except KeyError:
+            raise AttributeError(name) from None
+        if n == 1:
+            v = self._out[..., i]
+            return float(v) if np.ndim(v) == 0 else v
+        return self._out[..., i : i + n]
+
+
+#: one proposed step's result (``proposed_step``): the limited twist; ``w`` after the monitor;
+#: ``v_caw``, ``v_cap``; ``S_w`` of the first area; the effective ``lambda_w T_c``; ``|v_caw|``
+#: before the monitor; the limit scale; converged flag; max |error| per group; the condition
+#: numbers of L_lw, L_xv, L_xsv; status.
+PROPOSED = Layout(twist=6, w=3, v_caw=3, v_cap=3, s_w=1, gain=1, n_caw=1, scale=1, converged=1,
+                  e_point=1, e_angle=1, e_rho=1, e_area=1, cond=3, status=1)
+#: one IBVS step's result (``ibvs_step``)
+IBVS = Layout(twist=6, scale=1, converged=1, e_point=1, cond=1, status=1)
+#: the proposed kernel's parameters (``PartiallyDecoupledIBVS.kernel_params``)
+PROPOSED_PARAMS = Layout(gain_w=1, gain_v=1, monitor=1, sign=1, max_t=1, max_r=1,
+                         t_angle=1, t_point=1, t_area=1, max_cond=1)
+
+# integer slots for the compiled code (numba freezes module-level ints as constants)
+P_TWIST, P_W, P_VCAW, P_VCAP, P_SW, P_GAIN, P_NCAW, P_SCALE, P_CONV = (PROPOSED.index(f) for f in ("twist", "w", "v_caw", "v_cap", "s_w", "gain", "n_caw", "scale", "converged"))
+P_EPOINT, P_EANGLE, P_ERHO, P_EAREA, P_COND, P_STATUS = (PROPOSED.index(f) for f in ("e_point", "e_angle", "e_rho", "e_area", "cond", "status"))
+P_OUT = PROPOSED.size
+I_TWIST, I_SCALE, I_CONV, I_EPOINT, I_COND, I_STATUS = (IBVS.index(f) for f in ("twist", "scale", "converged", "e_point", "cond", "status"))
+I_OUT = IBVS.size
+K_GAIN_W, K_GAIN_V, K_MONITOR, K_SIGN, K_MAX_T, K_MAX_R, K_T_ANGLE, K_T_POINT, K_T_AREA, K_MAX_COND = (
+    PROPOSED_PARAMS.index(f) for f in ("gain_w", "gain_v", "monitor", "sign", "max_t", "max_r", "t_angle", "t_point", "t_area", "max_cond"))
 
 
 @_jit
@@ -274,6 +348,73 @@ def _limit(twist, max_t, max_r):
     return scale
 
 
+# -- the feature formulas, one scalar helper each (NumPy twin named; docs/control.md) --------
+
+
+@_jit
+def _point_rows(x, y, iz, r):
+    """Both rows of eq. (1) for the point ``(x, y)`` at inverse depth ``iz`` into ``r (2, 6)``.
+    NumPy twin: ``features.point.point_rows``."""
+    r[0, 0] = -iz
+    r[0, 1] = 0.0
+    r[0, 2] = x * iz
+    r[0, 3] = x * y
+    r[0, 4] = -(1.0 + x * x)
+    r[0, 5] = y
+    r[1, 0] = 0.0
+    r[1, 1] = -iz
+    r[1, 2] = y * iz
+    r[1, 3] = 1.0 + y * y
+    r[1, 4] = -x * y
+    r[1, 5] = -x
+
+
+@_jit
+def _point_rotation_rates(x, y, w0, w1, w2):
+    """``L_xw w`` for one point, eq. (23) (columns 4-6 of eq. 1). NumPy twin:
+    ``control.proposed.L_xw`` (from ``features.point.point_rows``)."""
+    return x * y * w0 - (1.0 + x * x) * w1 + y * w2, (1.0 + y * y) * w0 - x * y * w1 - x * w2
+
+
+@_jit
+def _xv_transpose(x, y, iz, ex, ey):
+    """``L_xv^T [ex, ey]`` for one point, eq. (25) (rows ``[-iz, 0, x iz]``, ``[0, -iz, y iz]``).
+    NumPy twin: ``control.proposed.L_xv``."""
+    return -iz * ex, -iz * ey, iz * (x * ex + y * ey)
+
+
+@_jit
+def _lw_row(rho, theta):
+    """The first two entries of a row of eq. (19), ``[-rho cos, -rho sin, -1]``. NumPy twin:
+    ``control.proposed.L_lw``."""
+    return -rho * math.cos(theta), -rho * math.sin(theta)
+
+
+@_jit
+def _line_error(rho, theta, rho_d, theta_d):
+    """``(drho, dtheta)`` of a line against its desired value compared as undirected lines.
+    NumPy twin: ``features.line_difference``."""
+    dth = _wrap(theta - theta_d)
+    if abs(dth) > 0.5 * math.pi:
+        return rho + rho_d, _wrap(dth - math.pi)
+    return rho - rho_d, dth
+
+
+@_jit
+def _distance_row(x, y, iz, rho, c, s, iz0):
+    """The distance ``d`` (eq. 13) of ``(x, y)`` (inverse depth ``iz``) to the line ``(rho,
+    theta)`` (``c, s`` its cosine and sine, ``iz0`` its foot point's inverse depth) and the
+    first five entries of its row, eq. (16) with the vz sign corrected and ``lambda_theta = 0``
+    (the wz entry is exactly 0). NumPy twin: ``features.distance.distance_rows``."""
+    kk = x * s - y * c
+    aa = iz - iz0
+    d = rho - x * c - y * s
+    r2 = rho * iz0 - (x * c + y * s) * iz
+    r3 = (1.0 + rho * rho) * s - x * y * c - (1.0 + y * y) * s - rho * c * kk
+    r4 = -(1.0 + rho * rho) * c + (1.0 + x * x) * c + x * y * s - rho * s * kk
+    return d, aa * c, aa * s, r2, r3, r4
+
+
 @_jit
 def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
     """One step of the partially decoupled law (eqs. 19-29 and the monitor, §III-C), into ``out``.
@@ -308,17 +449,10 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
     g00 = g01 = g02 = g11 = g12 = 0.0
     b0 = b1 = b2 = 0.0
     for j in range(m):
-        rho = L[j, 0]
-        dth = _wrap(L[j, 1] - Ld[j, 1])
-        if abs(dth) > 0.5 * math.pi:  # undirected lines (features.line_difference)
-            drho = rho + Ld[j, 0]
-            dth = _wrap(dth - math.pi)
-        else:
-            drho = rho - Ld[j, 0]
+        drho, dth = _line_error(L[j, 0], L[j, 1], Ld[j, 0], Ld[j, 1])
         e_angle = max(e_angle, abs(dth))
         e_rho = max(e_rho, abs(drho))
-        r0 = -rho * math.cos(L[j, 1])  # row of L_lw (eq. 19): [r0, r1, -1]
-        r1 = -rho * math.sin(L[j, 1])
+        r0, r1 = _lw_row(L[j, 0], L[j, 1])  # row of L_lw (eq. 19): [r0, r1, -1]
         tgt = -gain_w * dth
         g00 += r0 * r0
         g01 += r0 * r1
@@ -346,15 +480,15 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
         ex = x - Pd[i, 0]
         ey = y - Pd[i, 1]
         e_point = max(e_point, abs(ex), abs(ey))
-        ux = x * y * w0 - (1.0 + x * x) * w1 + y * w2  # row x of L_xw w (eq. 23)
-        uy = (1.0 + y * y) * w0 - x * y * w1 - x * w2  # row y
-        # rows of L_xv (eq. 25): [-iz, 0, x iz] and [0, -iz, y iz]
-        bw0 -= iz * ux
-        bw1 -= iz * uy
-        bw2 += iz * (x * ux + y * uy)
-        be0 -= iz * ex
-        be1 -= iz * ey
-        be2 += iz * (x * ex + y * ey)
+        ux, uy = _point_rotation_rates(x, y, w0, w1, w2)  # L_xw w (eq. 23)
+        t0, t1, t2 = _xv_transpose(x, y, iz, ux, uy)
+        bw0 += t0
+        bw1 += t1
+        bw2 += t2
+        t0, t1, t2 = _xv_transpose(x, y, iz, ex, ey)
+        be0 += t0
+        be1 += t1
+        be2 += t2
         iz2 = iz * iz
         g00 += iz2
         g02 -= iz2 * x
@@ -379,18 +513,7 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
         d0 = 0.0
         for h in range(2):
             jl = areas[a, 1 + h]
-            rho = L[jl, 0]
-            c = math.cos(L[jl, 1])
-            s = math.sin(L[jl, 1])
-            iz0 = 1.0 / Zl[jl]
-            d = rho - x * c - y * s  # eq. (13)
-            kk = x * s - y * c
-            aa = iz - iz0
-            r0 = aa * c
-            r1 = aa * s
-            r2 = rho * iz0 - (x * c + y * s) * iz
-            r3 = (1.0 + rho * rho) * s - x * y * c - (1.0 + y * y) * s - rho * c * kk
-            r4 = -(1.0 + rho * rho) * c + (1.0 + x * x) * c + x * y * s - rho * s * kk
+            d, r0, r1, r2, r3, r4 = _distance_row(x, y, iz, L[jl, 0], math.cos(L[jl, 1]), math.sin(L[jl, 1]), 1.0 / Zl[jl])
             if h == 0:
                 d0 = d
                 Ls[a, 0], Ls[a, 1], Ls[a, 2], Ls[a, 3], Ls[a, 4] = r0, r1, r2, r3, r4
@@ -488,22 +611,10 @@ def ibvs_step(P, Pd, Zp, gains, max_t, max_r, t_point, max_cond, out):
         if not (z > 0.0 and z < math.inf):
             out[I_STATUS] = STATUS_BAD_INPUT
             return
-        iz = 1.0 / z
         e[0] = x - Pd[i, 0]
         e[1] = y - Pd[i, 1]
         e_point = max(e_point, abs(e[0]), abs(e[1]))
-        r[0, 0] = -iz
-        r[0, 1] = 0.0
-        r[0, 2] = x * iz
-        r[0, 3] = x * y
-        r[0, 4] = -(1.0 + x * x)
-        r[0, 5] = y
-        r[1, 0] = 0.0
-        r[1, 1] = -iz
-        r[1, 2] = y * iz
-        r[1, 3] = 1.0 + y * y
-        r[1, 4] = -x * y
-        r[1, 5] = -x
+        _point_rows(x, y, 1.0 / z, r)  # eq. (1)
         for h in range(2):
             for p in range(6):
                 b[p] += r[h, p] * e[h]
@@ -550,7 +661,8 @@ _LINE_STEP = 0.1  # depth.line_depths' step along the image line (1/Z is affine 
 
 @_jit
 def _ray_line_depth(r0, r1, r2, X, u):
-    """Depth where the ray ``lambda r`` meets the 3-D line ``X + s u`` (``depth.ray_line_depth``)."""
+    """Depth where the ray ``lambda r`` meets the 3-D line ``X + s u``. NumPy twin:
+    ``features`` ``ray_line_depth`` (used by ``line_depths``)."""
     m0 = r1 * u[2] - r2 * u[1]
     m1 = r2 * u[0] - r0 * u[2]
     m2 = r0 * u[1] - r1 * u[0]

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..features import FeatureSet
 from ..features.distance import distance_rows
+from ..features.point import point_rows
 from . import kernels
 from .base import MatrixReport, ServoLaw, StepDiagnostics, StepResult, pinv_columns3
 from .depth import DepthEstimate
@@ -51,23 +52,12 @@ def L_theta_v(lines: np.ndarray, lambda_theta: np.ndarray) -> np.ndarray:
 
 def L_xv(points: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Eq. (25): translational columns of the point matrix (1), ``(2n, 3)``."""
-    x, y = points[:, 0], points[:, 1]
-    iz = 1.0 / z
-    out = np.zeros((len(x), 2, 3))
-    out[:, 0, 0] = -iz
-    out[:, 0, 2] = x * iz
-    out[:, 1, 1] = -iz
-    out[:, 1, 2] = y * iz
-    return out.reshape(-1, 3)
+    return point_rows(points[:, 0], points[:, 1], 1.0 / z)[:, :, :3].reshape(-1, 3)
 
 
 def L_xw(points: np.ndarray) -> np.ndarray:
     """Eq. (23): rotational columns of the point matrix (1), ``(2n, 3)``."""
-    x, y = points[:, 0], points[:, 1]
-    out = np.empty((len(x), 2, 3))
-    out[:, 0] = np.column_stack([x * y, -(1 + x * x), y])
-    out[:, 1] = np.column_stack([1 + y * y, -x * y, -x])
-    return out.reshape(-1, 3)
+    return point_rows(points[:, 0], points[:, 1], 0.0)[:, :, 3:].reshape(-1, 3)
 
 
 def area_rows(features: FeatureSet, depth: DepthEstimate, use_lambda_theta: bool = False) -> np.ndarray:
@@ -160,15 +150,15 @@ class PartiallyDecoupledIBVS(ServoLaw):
         self.use_lambda_theta = bool(use_lambda_theta)
 
     def kernel_params(self) -> np.ndarray:
-        """The parameter vector of :func:`kernels.proposed_step` (``kernels.K_*``)."""
+        """The parameter vector of :func:`kernels.proposed_step` (laid out by ``kernels.PROPOSED_PARAMS``)."""
         inf = np.inf
         t, lim = self.thresholds, self.limits
-        return np.array([
-            self.gain_rotation, self.gain_translation,
-            inf if self.monitor_limit is None else self.monitor_limit, self.area_rotation_sign,
-            inf if lim is None else lim.max_translation_m, inf if lim is None else lim.max_rotation_rad,
-            t.angle, t.point, t.area, kernels.MAX_COND,
-        ])
+        return kernels.PROPOSED_PARAMS.pack(
+            gain_w=self.gain_rotation, gain_v=self.gain_translation,
+            monitor=inf if self.monitor_limit is None else self.monitor_limit, sign=self.area_rotation_sign,
+            max_t=inf if lim is None else lim.max_translation_m, max_r=inf if lim is None else lim.max_rotation_rad,
+            t_angle=t.angle, t_point=t.point, t_area=t.area, max_cond=kernels.MAX_COND,
+        )
 
     _areas_cache: dict = {}
 
@@ -193,13 +183,13 @@ class PartiallyDecoupledIBVS(ServoLaw):
             or len(depth.lines_z0) != m
         ):
             return None  # the reference path computes it, or raises the explicit error
-        out = np.empty(kernels.P_OUT)
+        out = np.empty(kernels.PROPOSED.size)
         sw = np.empty(len(areas))
         kernels.proposed_step(
             current.points, current.lines, desired.points, desired.lines, desired.area_values(),
             depth.points, depth.lines_z0, self.areas_array(areas), self.kernel_params(), out, sw,
         )
-        if out[kernels.P_STATUS] != kernels.STATUS_OK:
+        if out[kernels.PROPOSED.index("status")] != kernels.STATUS_OK:
             return None
         return self._result_from_kernel(out, sw, n, m, len(areas))
 
@@ -207,20 +197,20 @@ class PartiallyDecoupledIBVS(ServoLaw):
         """A :class:`StepResult` with the reference's diagnostics from a kernel output row.
 
         ``out`` must be fresh for this step: the twist and the parts are views into it."""
-        K = kernels
-        o = out.tolist()
-        diag = StepDiagnostics(errors={"point": o[K.P_EPOINT], "angle": o[K.P_EANGLE], "rho": o[K.P_ERHO], "area": o[K.P_EAREA]})
+        r = kernels.PROPOSED.view(out)
+        diag = StepDiagnostics(errors={"point": r.e_point, "angle": r.e_angle, "rho": r.e_rho, "area": r.e_area})
+        cond = r.cond
         diag.matrices = {
-            "L_lw": MatrixReport((m, 3), 3, o[K.P_COND]),
-            "L_xv": MatrixReport((2 * n, 3), 3, o[K.P_COND + 1]),
-            "L_xsv": MatrixReport((2 * n + k, 3), 3, o[K.P_COND + 2]),
+            "L_lw": MatrixReport((m, 3), 3, float(cond[0])),
+            "L_xv": MatrixReport((2 * n, 3), 3, float(cond[1])),
+            "L_xsv": MatrixReport((2 * n + k, 3), 3, float(cond[2])),
         }
-        gain_w = o[K.P_GAIN]
+        gain_w = r.gain
         diag.gain_rotation = gain_w
         if gain_w < self.gain_rotation:
-            diag.monitor.append(self._monitor_note(o[K.P_NCAW], gain_w))
-        diag.parts = {"w": out[K.P_W : K.P_W + 3], "v_cap": out[K.P_VCAP : K.P_VCAP + 3], "v_caw": out[K.P_VCAW : K.P_VCAW + 3], "S_w": sw}
-        return self._finish(out[:6], o[K.P_SCALE], o[K.P_CONV] != 0.0, diag)
+            diag.monitor.append(self._monitor_note(r.n_caw, gain_w))
+        diag.parts = {"w": r.w, "v_cap": r.v_cap, "v_caw": r.v_caw, "S_w": sw}
+        return self._finish(r.twist, r.scale, r.converged != 0.0, diag)
 
     def _monitor_note(self, n_caw: float, gain_w: float) -> str:
         return f"|v_caw| = {1e3 * n_caw:.1f} mm > {1e3 * self.monitor_limit:.1f} mm: lambda_w T_c reduced from {self.gain_rotation:.3g} to {gain_w:.3g}"

@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike
 
 from ._checks import finite, positive_depth
 
-__all__ = ["point_L"]
+__all__ = ["point_L", "point_rows"]
 
 
 def point_L(x: ArrayLike, y: ArrayLike, z: ArrayLike) -> np.ndarray:
@@ -26,7 +26,16 @@ def point_L(x: ArrayLike, y: ArrayLike, z: ArrayLike) -> np.ndarray:
     x, y = finite("x", x), finite("y", y)
     z = positive_depth("z", z)
     x, y, z = (a.ravel() for a in np.broadcast_arrays(x, y, z))
-    iz = 1.0 / z
+    return point_rows(x, y, 1.0 / z).reshape(-1, 6)
+
+
+def point_rows(x: np.ndarray, y: np.ndarray, iz) -> np.ndarray:
+    """Eq. (1) without input checks: ``(N, 2, 6)`` rows of points ``x, y (N,)`` at inverse
+    depths ``iz`` (``(N,)`` or a scalar). The one NumPy home of the point rows: the
+    translational columns ``[..., :3]`` are eq. (25)'s ``L_xv``, the rotational ones
+    ``[..., 3:]`` eq. (23)'s ``L_xw`` (which does not depend on depth: pass ``iz = 0``).
+    Compiled twin: ``control.kernels._point_rows``."""
+    iz = np.broadcast_to(iz, x.shape)
     L = np.empty((x.size, 2, 6))
     L[:, 0, 0] = -iz
     L[:, 0, 1] = 0.0
@@ -40,4 +49,4 @@ def point_L(x: ArrayLike, y: ArrayLike, z: ArrayLike) -> np.ndarray:
     L[:, 1, 3] = 1.0 + y * y
     L[:, 1, 4] = -x * y
     L[:, 1, 5] = -x
-    return L.reshape(-1, 6)
+    return L
