@@ -340,17 +340,17 @@ def _servo(law, kind, prm, ar, areas, P, L, Pd, Ld, Sd, Zp, Zl, Zlt, idx, out):
     """One law step for every live scene; returns (twists (k, 6), keep mask)."""
     k = len(idx)
     if kind == "proposed":
-        res = np.empty((k, kernels.P_OUT))
+        res = np.empty((k, kernels.PROPOSED.size))
         sw = np.empty((k, len(areas)))
         kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, res, sw)
-        status, conv, scale_col = res[:, kernels.P_STATUS], res[:, kernels.P_CONV], kernels.P_TWIST
-        monitor = res[:, kernels.P_GAIN] < law.gain_rotation
+        r = kernels.PROPOSED.view(res)
+        monitor = r.gain < law.gain_rotation
     else:
-        res = np.empty((k, kernels.I_OUT))
+        res = np.empty((k, kernels.IBVS.size))
         kernels.ibvs_step_batch(P, Pd, Zp, *law.kernel_params(), res)
-        status, conv, scale_col = res[:, kernels.I_STATUS], res[:, kernels.I_CONV], kernels.I_TWIST
+        r = kernels.IBVS.view(res)
         monitor = np.zeros(k, bool)
-    twist = res[:, scale_col : scale_col + 6].copy()
+    status, conv, twist = r.status, r.converged.copy(), r.twist.copy()
     keep = np.ones(k, bool)
     for i in np.flatnonzero(status != kernels.STATUS_OK):  # the reference path, as a single step
         s = idx[i]

@@ -1,0 +1,255 @@
+"""The compiled control steps: the proposed law (eqs. 19-29, the monitor) and classical IBVS,
+for one scene or N at once."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .jit import STATUS_BAD_INPUT, STATUS_ILL, _jit
+from .layout import (
+    I_CONV, I_COND, I_EPOINT, I_OUT, I_SCALE, I_STATUS, I_TWIST,
+    K_GAIN_V, K_GAIN_W, K_MAX_COND, K_MAX_R, K_MAX_T, K_MONITOR, K_SIGN, K_T_ANGLE, K_T_AREA, K_T_POINT,
+    P_COND, P_CONV, P_EANGLE, P_EAREA, P_EPOINT, P_ERHO, P_GAIN, P_NCAW, P_OUT, P_SCALE, P_STATUS, P_SW, P_TWIST, P_VCAP, P_VCAW, P_W,
+)
+from .linalg import _gram_solve, _limit, solve3
+from .rows import _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
+
+
+@_jit
+def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
+    """One step of the partially decoupled law (eqs. 19-29 and the monitor, §III-C), into ``out``.
+
+    ``P (n, 2)``, ``L (m, 2)``: current points and lines ``(rho, theta)``; ``Pd``, ``Ld``:
+    desired; ``Sd (k,)``: desired area sizes; ``Zp (n,)`` point depths, ``Zl (m,)`` the lines'
+    foot-point depths; ``areas (k, 3)`` int ``(point, line_a, line_b)``; ``prm``: see ``K_*``;
+    ``sw (k,)`` receives every area's ``S_w`` (eq. 26).
+    Same mathematics as :meth:`PartiallyDecoupledIBVS._command` with ``use_lambda_theta=False``
+    (``lambda_theta = 0`` in the distance rows, eq. 16 corrected). Every Gram matrix is held in
+    six scalars and solved by :func:`solve3`: no array is allocated per step but the area rows.
+    """
+    n = P.shape[0]
+    m = L.shape[0]
+    k_areas = areas.shape[0]
+    gain_w = prm[K_GAIN_W]
+    max_cond = prm[K_MAX_COND]
+    for i in range(P_OUT):
+        out[i] = 0.0
+    for i in range(n):
+        if not (Zp[i] > 0.0 and Zp[i] < math.inf):
+            out[P_STATUS] = STATUS_BAD_INPUT
+            return
+    for j in range(m):
+        if not (Zl[j] > 0.0 and Zl[j] < math.inf):
+            out[P_STATUS] = STATUS_BAD_INPUT
+            return
+
+    # -- errors (FeatureSet.error) and orientation, eqs. (19)-(22): w = -g L_lw^+ dtheta
+    e_angle = 0.0
+    e_rho = 0.0
+    g00 = g01 = g02 = g11 = g12 = 0.0
+    b0 = b1 = b2 = 0.0
+    for j in range(m):
+        drho, dth = _line_error(L[j, 0], L[j, 1], Ld[j, 0], Ld[j, 1])
+        e_angle = max(e_angle, abs(dth))
+        e_rho = max(e_rho, abs(drho))
+        r0, r1 = _lw_row(L[j, 0], L[j, 1])  # row of L_lw (eq. 19): [r0, r1, -1]
+        tgt = -gain_w * dth
+        g00 += r0 * r0
+        g01 += r0 * r1
+        g02 -= r0
+        g11 += r1 * r1
+        g12 -= r1
+        b0 += r0 * tgt
+        b1 += r1 * tgt
+        b2 -= tgt
+    w0, w1, w2, cond = solve3(g00, g01, g02, g11, g12, float(m), b0, b1, b2, max_cond)
+    if cond < 0.0:
+        out[P_STATUS] = STATUS_ILL
+        return
+    out[P_COND] = cond
+
+    # -- compensation, eqs. (23)-(25): v_caw = -L_xv^+ L_xw w; and the position Gram (28)
+    g00 = g02 = g12 = g22 = 0.0  # L_xv^T L_xv: g11 = g00, g01 = 0
+    bw0 = bw1 = bw2 = 0.0  # L_xv^T (L_xw w)
+    be0 = be1 = be2 = 0.0  # L_xv^T e_points
+    e_point = 0.0
+    for i in range(n):
+        x = P[i, 0]
+        y = P[i, 1]
+        iz = 1.0 / Zp[i]
+        ex = x - Pd[i, 0]
+        ey = y - Pd[i, 1]
+        e_point = max(e_point, abs(ex), abs(ey))
+        ux, uy = _point_rotation_rates(x, y, w0, w1, w2)  # L_xw w (eq. 23)
+        t0, t1, t2 = _xv_transpose(x, y, iz, ux, uy)
+        bw0 += t0
+        bw1 += t1
+        bw2 += t2
+        t0, t1, t2 = _xv_transpose(x, y, iz, ex, ey)
+        be0 += t0
+        be1 += t1
+        be2 += t2
+        iz2 = iz * iz
+        g00 += iz2
+        g02 -= iz2 * x
+        g12 -= iz2 * y
+        g22 += iz2 * (x * x + y * y)
+    c0, c1, c2, cond = solve3(g00, 0.0, g02, g00, g12, g22, bw0, bw1, bw2, max_cond)
+    if cond < 0.0:
+        out[P_STATUS] = STATUS_ILL
+        return
+    out[P_COND + 1] = cond
+    vc0, vc1, vc2 = -c0, -c1, -c2
+
+    # -- area rows, eqs. (16)-(18) with lambda_theta = 0: L_s = L_d1 d2 + L_d2 d1
+    Ls = np.empty((k_areas, 6))  # columns vx, vy, vz, wx, wy and the area error (wz entry is exactly 0)
+    h00, h01, h02, h11, h12, h22 = g00, 0.0, g02, g00, g12, g22  # L_xsv^T L_xsv, eq. (28)
+    e_area = 0.0
+    for a in range(k_areas):
+        ip = areas[a, 0]
+        x = P[ip, 0]
+        y = P[ip, 1]
+        iz = 1.0 / Zp[ip]
+        d0 = 0.0
+        for h in range(2):
+            jl = areas[a, 1 + h]
+            d, r0, r1, r2, r3, r4 = _distance_row(x, y, iz, L[jl, 0], math.cos(L[jl, 1]), math.sin(L[jl, 1]), 1.0 / Zl[jl])
+            if h == 0:
+                d0 = d
+                Ls[a, 0], Ls[a, 1], Ls[a, 2], Ls[a, 3], Ls[a, 4] = r0, r1, r2, r3, r4
+            else:
+                # eq. (18): L_s = L_d1 d2 + L_d2 d1 (L_d1 was stored for h = 0)
+                Ls[a, 0] = Ls[a, 0] * d + r0 * d0
+                Ls[a, 1] = Ls[a, 1] * d + r1 * d0
+                Ls[a, 2] = Ls[a, 2] * d + r2 * d0
+                Ls[a, 3] = Ls[a, 3] * d + r3 * d0
+                Ls[a, 4] = Ls[a, 4] * d + r4 * d0
+                Ls[a, 5] = d0 * d - Sd[a]
+        e_area = max(e_area, abs(Ls[a, 5]))
+        h00 += Ls[a, 0] * Ls[a, 0]
+        h01 += Ls[a, 0] * Ls[a, 1]
+        h02 += Ls[a, 0] * Ls[a, 2]
+        h11 += Ls[a, 1] * Ls[a, 1]
+        h12 += Ls[a, 1] * Ls[a, 2]
+        h22 += Ls[a, 2] * Ls[a, 2]
+    out[P_EPOINT] = e_point
+    out[P_EANGLE] = e_angle
+    out[P_ERHO] = e_rho
+    out[P_EAREA] = e_area
+
+    # -- the monitor (§III-C): |v_caw| above the limit -> scale the rotation gain
+    n_caw = math.sqrt(vc0 * vc0 + vc1 * vc1 + vc2 * vc2)
+    out[P_NCAW] = n_caw
+    gain_eff = gain_w
+    if n_caw > prm[K_MONITOR]:
+        alpha = prm[K_MONITOR] / n_caw
+        w0, w1, w2 = alpha * w0, alpha * w1, alpha * w2
+        vc0, vc1, vc2 = alpha * vc0, alpha * vc1, alpha * vc2
+        gain_eff *= alpha
+    out[P_GAIN] = gain_eff
+
+    # -- position, eqs. (26)-(28): v_cap = -g L_xsv^+ [dx; dS + sign S_w]
+    for a in range(k_areas):
+        S_w = Ls[a, 3] * w0 + Ls[a, 4] * w1  # eq. (26)
+        sw[a] = S_w
+        if a == 0:
+            out[P_SW] = S_w
+        ea = Ls[a, 5] + prm[K_SIGN] * S_w
+        be0 += Ls[a, 0] * ea
+        be1 += Ls[a, 1] * ea
+        be2 += Ls[a, 2] * ea
+    p0, p1, p2, cond = solve3(h00, h01, h02, h11, h12, h22, be0, be1, be2, max_cond)
+    if cond < 0.0:
+        out[P_STATUS] = STATUS_ILL
+        return
+    out[P_COND + 2] = cond
+    gv = -prm[K_GAIN_V]
+    p0, p1, p2 = gv * p0, gv * p1, gv * p2
+    out[P_W], out[P_W + 1], out[P_W + 2] = w0, w1, w2
+    out[P_VCAW], out[P_VCAW + 1], out[P_VCAW + 2] = vc0, vc1, vc2
+    out[P_VCAP], out[P_VCAP + 1], out[P_VCAP + 2] = p0, p1, p2
+    out[P_TWIST], out[P_TWIST + 1], out[P_TWIST + 2] = p0 + vc0, p1 + vc1, p2 + vc2  # eq. (29)
+    out[P_TWIST + 3], out[P_TWIST + 4], out[P_TWIST + 5] = w0, w1, w2
+    for i in range(6):
+        if not (abs(out[P_TWIST + i]) < math.inf):
+            out[P_STATUS] = STATUS_BAD_INPUT
+            return
+    if e_angle < prm[K_T_ANGLE] and e_point < prm[K_T_POINT] and e_area < prm[K_T_AREA]:
+        out[P_CONV] = 1.0
+        out[P_SCALE] = 1.0
+        for i in range(6):
+            out[P_TWIST + i] = 0.0
+        return
+    out[P_SCALE] = _limit(out[P_TWIST : P_TWIST + 6], prm[K_MAX_T], prm[K_MAX_R])
+
+
+@_jit
+def proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
+    """:func:`proposed_step` for scenes ``s = 0..N-1``: ``P (N, n, 2)``, ``L (N, m, 2)``,
+    ``Pd (N, n, 2)``, ``Ld (N, m, 2)``, ``Sd (N, k)``, ``Zp (N, n)``, ``Zl (N, m)``, ``out (N, P_OUT)``,
+    ``sw (N, k)`` (each scene has its own desired features: with noise, each saw its own)."""
+    for s in range(P.shape[0]):
+        proposed_step(P[s], L[s], Pd[s], Ld[s], Sd[s], Zp[s], Zl[s], areas, prm, out[s], sw[s])
+
+
+@_jit
+def ibvs_step(P, Pd, Zp, gains, max_t, max_r, t_point, max_cond, out):
+    """Classical IBVS ``-diag(gains) L_x^+ (s - s*)`` (eq. 1 stacked) through the 6x6 Gram
+    matrix, into ``out`` (``I_*`` layout). Same mathematics as :class:`ClassicalIBVS`."""
+    n = P.shape[0]
+    for i in range(I_OUT):
+        out[i] = 0.0
+    G = np.zeros((6, 6))
+    b = np.zeros(6)
+    r = np.empty((2, 6))
+    e = np.empty(2)
+    e_point = 0.0
+    for i in range(n):
+        x = P[i, 0]
+        y = P[i, 1]
+        z = Zp[i]
+        if not (z > 0.0 and z < math.inf):
+            out[I_STATUS] = STATUS_BAD_INPUT
+            return
+        e[0] = x - Pd[i, 0]
+        e[1] = y - Pd[i, 1]
+        e_point = max(e_point, abs(e[0]), abs(e[1]))
+        _point_rows(x, y, 1.0 / z, r)  # eq. (1)
+        for h in range(2):
+            for p in range(6):
+                b[p] += r[h, p] * e[h]
+                for q in range(p, 6):
+                    G[p, q] += r[h, p] * r[h, q]
+    for p in range(6):
+        for q in range(p):
+            G[p, q] = G[q, p]
+    V = np.empty((6, 6))
+    lam = np.empty(6)
+    x6 = np.zeros(6)
+    out[I_EPOINT] = e_point
+    cond = _gram_solve(G, b, x6, max_cond, V, lam)
+    if cond < 0.0:
+        out[I_STATUS] = STATUS_ILL
+        return
+    out[I_COND] = cond
+    for i in range(6):
+        out[I_TWIST + i] = -gains[i] * x6[i]
+        if not (abs(out[I_TWIST + i]) < math.inf):
+            out[I_STATUS] = STATUS_BAD_INPUT
+            return
+    if e_point < t_point:
+        out[I_CONV] = 1.0
+        out[I_SCALE] = 1.0
+        for i in range(6):
+            out[I_TWIST + i] = 0.0
+        return
+    out[I_SCALE] = _limit(out[I_TWIST : I_TWIST + 6], max_t, max_r)
+
+
+@_jit
+def ibvs_step_batch(P, Pd, Zp, gains, max_t, max_r, t_point, max_cond, out):
+    """:func:`ibvs_step` for scenes ``s = 0..N-1`` (``P``, ``Pd (N, n, 2)``, ``Zp (N, n)``)."""
+    for s in range(P.shape[0]):
+        ibvs_step(P[s], Pd[s], Zp[s], gains, max_t, max_r, t_point, max_cond, out[s])

@@ -1,0 +1,175 @@
+"""Small dense linear algebra for the compiled steps: Jacobi eigen-decomposition, Gram solves,
+the closed-form 3x3 solve, angle wrapping and the whole-step limit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .jit import _jit
+
+
+@_jit
+def sym_eig(A, V, lam):
+    """Eigen-decomposition of a symmetric ``(n, n)`` matrix by cyclic Jacobi rotations.
+
+    ``A`` is destroyed (it ends diagonal); ``V`` receives the eigenvectors as columns and
+    ``lam`` the eigenvalues, ascending, so ``A_in = V diag(lam) V^T``. Jacobi is used (not a
+    tridiagonal QR) because for a symmetric positive definite matrix it determines small
+    eigenvalues to high relative accuracy, which the condition test needs, and for n <= 6
+    it converges in a handful of sweeps.
+    """
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            V[i, j] = 1.0 if i == j else 0.0
+    for _sweep in range(60):
+        off = 0.0
+        dia = 0.0
+        for p in range(n):
+            dia += A[p, p] * A[p, p]
+            for q in range(p + 1, n):
+                off += A[p, q] * A[p, q]
+        if off <= 1e-36 * dia or off == 0.0:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                apq = A[p, q]
+                if apq == 0.0:
+                    continue
+                tau = (A[q, q] - A[p, p]) / (2.0 * apq)
+                if abs(tau) > 1e150:  # the rotation is below rounding: t = 1 / (2 tau)
+                    t = 0.5 / tau
+                else:
+                    t = (1.0 if tau >= 0.0 else -1.0) / (abs(tau) + math.sqrt(tau * tau + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):  # A <- A J
+                    akp = A[k, p]
+                    akq = A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(n):  # A <- J^T A
+                    apk = A[p, k]
+                    aqk = A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+                for k in range(n):
+                    vkp = V[k, p]
+                    vkq = V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+    for i in range(n):
+        lam[i] = A[i, i]
+    # ascending order (insertion sort of <= 6 values, moving the eigenvector columns along)
+    for i in range(1, n):
+        j = i
+        while j > 0 and lam[j - 1] > lam[j]:
+            tmp = lam[j - 1]
+            lam[j - 1] = lam[j]
+            lam[j] = tmp
+            for k in range(n):
+                tmp = V[k, j - 1]
+                V[k, j - 1] = V[k, j]
+                V[k, j] = tmp
+            j -= 1
+
+
+@_jit
+def _gram_solve(G, b, x, max_cond, V, lam):
+    """``x = G^-1 b`` for a symmetric positive definite Gram matrix ``G = A^T A`` (destroyed),
+    through its eigen-decomposition, as :func:`~sensiservo.control.base.pinv_columns3` does.
+
+    Returns the 2-norm condition number of ``A`` (``sqrt(lam_max / lam_min)``), or -1 when
+    ``A`` is rank-deficient or its condition exceeds ``max_cond`` (x untouched): the SVD path.
+    """
+    n = G.shape[0]
+    sym_eig(G, V, lam)
+    if not (lam[0] > 0.0 and lam[n - 1] < max_cond * max_cond * lam[0]):
+        return -1.0
+    for i in range(n):
+        x[i] = 0.0
+    for k in range(n):
+        ck = 0.0
+        for i in range(n):
+            ck += V[i, k] * b[i]
+        ck /= lam[k]
+        for i in range(n):
+            x[i] += V[i, k] * ck
+    return math.sqrt(lam[n - 1] / lam[0])
+
+
+@_jit
+def solve3(g00, g01, g02, g11, g12, g22, b0, b1, b2, max_cond):
+    """Closed-form ``x = G^-1 b`` for a symmetric 3x3 Gram matrix ``G = A^T A`` (upper entries).
+
+    The condition number ``sqrt(lam_max / lam_min)`` of ``A``: ``lam_max`` from the trigonometric
+    solution of the characteristic cubic (Smith 1961), the two smaller eigenvalues from their
+    sum ``tr G - lam_max`` and product ``det G / lam_max``; the solve is the adjugate over the
+    determinant plus one refinement step. Returns
+    ``(x0, x1, x2, cond)``, ``cond = -1`` when ``A`` is rank-deficient or ``cond > max_cond``
+    (then use the SVD path).
+    """
+    c00 = g11 * g22 - g12 * g12  # cofactors (G symmetric: adj(G) is too)
+    c01 = g02 * g12 - g01 * g22
+    c02 = g01 * g12 - g02 * g11
+    c11 = g00 * g22 - g02 * g02
+    c12 = g01 * g02 - g00 * g12
+    c22 = g00 * g11 - g01 * g01
+    det = g00 * c00 + g01 * c01 + g02 * c02
+    tr = g00 + g11 + g22
+    q = tr / 3.0
+    a = g00 - q
+    b = g11 - q
+    c = g22 - q
+    p2 = a * a + b * b + c * c + 2.0 * (g01 * g01 + g02 * g02 + g12 * g12)
+    if p2 == 0.0:  # G = q I
+        lmax = q
+    else:
+        pp = math.sqrt(p2 / 6.0)
+        detB = (a * (b * c - g12 * g12) - g01 * (g01 * c - g12 * g02) + g02 * (g01 * g12 - b * g02)) / (pp * pp * pp)
+        lmax = q + 2.0 * pp * math.cos(math.acos(min(1.0, max(-1.0, 0.5 * detB))) / 3.0)
+    if not (det > 0.0 and lmax > 0.0):
+        return 0.0, 0.0, 0.0, -1.0
+    # the two smaller eigenvalues from their sum and product, not from the cubic's third root,
+    # which loses half the digits when they are close (acos near +-1)
+    ssum = tr - lmax
+    prod = det / lmax
+    lmin = prod / (0.5 * (ssum + math.sqrt(max(ssum * ssum - 4.0 * prod, 0.0))))
+    if not (lmin > 0.0 and lmax < max_cond * max_cond * lmin):
+        return 0.0, 0.0, 0.0, -1.0
+    x0 = (c00 * b0 + c01 * b1 + c02 * b2) / det
+    x1 = (c01 * b0 + c11 * b1 + c12 * b2) / det
+    x2 = (c02 * b0 + c12 * b1 + c22 * b2) / det
+    # one step of iterative refinement: the adjugate alone loses ~cond(G) more digits than
+    # a backward-stable solve; with it the result matches the SVD path to ~eps cond(A)^2
+    r0 = b0 - (g00 * x0 + g01 * x1 + g02 * x2)
+    r1 = b1 - (g01 * x0 + g11 * x1 + g12 * x2)
+    r2 = b2 - (g02 * x0 + g12 * x1 + g22 * x2)
+    x0 += (c00 * r0 + c01 * r1 + c02 * r2) / det
+    x1 += (c01 * r0 + c11 * r1 + c12 * r2) / det
+    x2 += (c02 * r0 + c12 * r1 + c22 * r2) / det
+    return x0, x1, x2, math.sqrt(lmax / lmin)
+
+
+@_jit
+def _wrap(a):
+    """Wrap to (-pi, pi] as ``features.wrap_angle``."""
+    w = (a + math.pi) % (2.0 * math.pi) - math.pi
+    return math.pi if w == -math.pi else w
+
+
+@_jit
+def _limit(twist, max_t, max_r):
+    """``limits.limit_step`` in place: one scale for the whole step; returns the scale."""
+    t = max(abs(twist[0]), abs(twist[1]), abs(twist[2]))
+    r = max(abs(twist[3]), abs(twist[4]), abs(twist[5]))
+    scale = 1.0
+    if t > 0.0 and max_t / t < scale:
+        scale = max_t / t
+    if r > 0.0 and max_r / r < scale:
+        scale = max_r / r
+    for i in range(6):
+        twist[i] *= scale
+    return scale

@@ -1,0 +1,73 @@
+"""The feature formulas of the compiled steps, one scalar helper each, each naming its NumPy
+twin (docs/control.md has the table and the test that holds each pair equal)."""
+
+from __future__ import annotations
+
+import math
+
+from .jit import _jit
+from .linalg import _wrap
+
+
+@_jit
+def _point_rows(x, y, iz, r):
+    """Both rows of eq. (1) for the point ``(x, y)`` at inverse depth ``iz`` into ``r (2, 6)``.
+    NumPy twin: ``features.point.point_rows``."""
+    r[0, 0] = -iz
+    r[0, 1] = 0.0
+    r[0, 2] = x * iz
+    r[0, 3] = x * y
+    r[0, 4] = -(1.0 + x * x)
+    r[0, 5] = y
+    r[1, 0] = 0.0
+    r[1, 1] = -iz
+    r[1, 2] = y * iz
+    r[1, 3] = 1.0 + y * y
+    r[1, 4] = -x * y
+    r[1, 5] = -x
+
+
+@_jit
+def _point_rotation_rates(x, y, w0, w1, w2):
+    """``L_xw w`` for one point, eq. (23) (columns 4-6 of eq. 1). NumPy twin:
+    ``control.proposed.L_xw`` (from ``features.point.point_rows``)."""
+    return x * y * w0 - (1.0 + x * x) * w1 + y * w2, (1.0 + y * y) * w0 - x * y * w1 - x * w2
+
+
+@_jit
+def _xv_transpose(x, y, iz, ex, ey):
+    """``L_xv^T [ex, ey]`` for one point, eq. (25) (rows ``[-iz, 0, x iz]``, ``[0, -iz, y iz]``).
+    NumPy twin: ``control.proposed.L_xv``."""
+    return -iz * ex, -iz * ey, iz * (x * ex + y * ey)
+
+
+@_jit
+def _lw_row(rho, theta):
+    """The first two entries of a row of eq. (19), ``[-rho cos, -rho sin, -1]``. NumPy twin:
+    ``control.proposed.L_lw``."""
+    return -rho * math.cos(theta), -rho * math.sin(theta)
+
+
+@_jit
+def _line_error(rho, theta, rho_d, theta_d):
+    """``(drho, dtheta)`` of a line against its desired value compared as undirected lines.
+    NumPy twin: ``features.line_difference``."""
+    dth = _wrap(theta - theta_d)
+    if abs(dth) > 0.5 * math.pi:
+        return rho + rho_d, _wrap(dth - math.pi)
+    return rho - rho_d, dth
+
+
+@_jit
+def _distance_row(x, y, iz, rho, c, s, iz0):
+    """The distance ``d`` (eq. 13) of ``(x, y)`` (inverse depth ``iz``) to the line ``(rho,
+    theta)`` (``c, s`` its cosine and sine, ``iz0`` its foot point's inverse depth) and the
+    first five entries of its row, eq. (16) with the vz sign corrected and ``lambda_theta = 0``
+    (the wz entry is exactly 0). NumPy twin: ``features.distance.distance_rows``."""
+    kk = x * s - y * c
+    aa = iz - iz0
+    d = rho - x * c - y * s
+    r2 = rho * iz0 - (x * c + y * s) * iz
+    r3 = (1.0 + rho * rho) * s - x * y * c - (1.0 + y * y) * s - rho * c * kk
+    r4 = -(1.0 + rho * rho) * c + (1.0 + x * x) * c + x * y * s - rho * s * kk
+    return d, aa * c, aa * s, r2, r3, r4
