@@ -112,6 +112,10 @@ def test_closed_form_solve_agrees_with_svd(rng):
         {"monitor_limit": 0.002},  # the monitor acts on most steps
         {"area_rotation_sign": -1.0, "gain_rotation": 0.3, "gain_translation": 0.9},
         {"limits": StepLimits(np.radians(0.5), 0.005)},  # the limits act on most steps
+        {"limits": StepLimits(np.radians(0.5), 0.005, rule="per_axis")},
+        {"line_angles": "undirected", "derotate": False, "limits": StepLimits(rule="per_axis")},  # the paper preset
+        {"line_angles": "undirected"},
+        {"derotate": False},
     ],
 )
 def test_proposed_kernel_equals_reference(rng, kw):
@@ -125,7 +129,7 @@ def test_proposed_kernel_equals_reference(rng, kw):
         limited += ref.diagnostics.limited
     if kw.get("monitor_limit") == 0.002:
         assert monitored > 100
-    if "limits" in kw and kw["limits"] is not None:
+    if "limits" in kw and kw["limits"] is not None and kw["limits"].max_translation_m < 0.1:
         assert limited > 100
 
 
@@ -161,9 +165,9 @@ def test_ill_conditioned_goes_to_svd_path(rng):
     law = PartiallyDecoupledIBVS()
     for eps, cond in ((1e-7, 1e6), (0.0, None)):
         th = np.arange(4) * eps
-        fs = FeatureSet(points=cur.points, lines=np.column_stack([[0.1, 0.2, 0.3, 0.4], th]), areas=cur.areas)
+        fs = FeatureSet(points=cur.points, lines=np.column_stack([[0.1, 0.2, 0.3, 0.4], th]), areas=cur.areas, directions=np.ones(4))
         out, sw = np.empty(kernels.PROPOSED.size), np.empty(1)
-        kernels.proposed_step(fs.points, fs.lines, des.points, des.lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(fs.areas), law.kernel_params(), out, sw)
+        kernels.proposed_step(fs.points, fs.lines, des.points, des.oriented_lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(fs.areas), law.kernel_params(), out, sw)
         assert out[kernels.PROPOSED.index("status")] == kernels.STATUS_ILL
         if cond is None:
             for engine in ("kernel", "reference"):
@@ -200,16 +204,16 @@ def test_batch_is_bit_equal_to_single_steps(rng):
     scenes = [scene(rng) for _ in range(N)]
     des = scenes[0][1]
     P = np.stack([s[0].points for s in scenes])
-    L = np.stack([s[0].lines for s in scenes])
+    L = np.stack([s[0].oriented_lines for s in scenes])
     Zp = np.stack([s[2].points for s in scenes])
     Zl = np.stack([s[2].lines_z0 for s in scenes])
     ar, prm = law.areas_array(des.areas), law.kernel_params()
     out, sw = np.empty((N, kernels.PROPOSED.size)), np.empty((N, 1))
-    Pd, Ld, Sd = (np.repeat(a[None], N, 0) for a in (des.points, des.lines, des.area_values()))
+    Pd, Ld, Sd = (np.repeat(a[None], N, 0) for a in (des.points, des.oriented_lines, des.area_values()))
     kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, out, sw)
     o1, s1 = np.empty(kernels.PROPOSED.size), np.empty(1)
     for i in range(N):
-        kernels.proposed_step(P[i], L[i], des.points, des.lines, des.area_values(), Zp[i], Zl[i], ar, prm, o1, s1)
+        kernels.proposed_step(P[i], L[i], des.points, des.oriented_lines, des.area_values(), Zp[i], Zl[i], ar, prm, o1, s1)
         assert np.array_equal(out[i], o1) and np.array_equal(sw[i], s1)
     ibvs = ClassicalIBVS()
     outi = np.empty((N, kernels.IBVS.size))
@@ -225,7 +229,7 @@ def test_plain_python_kernel_equals_compiled(rng):
     law = PartiallyDecoupledIBVS()
     for _ in range(20):
         cur, des, dep = scene(rng)
-        args = (cur.points, cur.lines, des.points, des.lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(cur.areas), law.kernel_params())
+        args = (cur.points, cur.oriented_lines, des.points, des.oriented_lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(cur.areas), law.kernel_params())
         a, b = np.empty(kernels.PROPOSED.size), np.empty(kernels.PROPOSED.size)
         kernels.proposed_step(*args, a, np.empty(1))
         kernels.proposed_step.py_func(*args, b, np.empty(1))
@@ -246,7 +250,7 @@ def test_scalar_helpers_equal_their_numpy_twins(rng):
     """Each compiled feature formula against the NumPy function it names as its twin (the
     NumPy functions are checked against finite differences of the projection elsewhere)."""
     from sensiservo.control.proposed import L_lw, L_xv, L_xw
-    from sensiservo.features import line_difference
+    from sensiservo.features import circular_mean, directed_line_difference, line_difference, wrap_angle
     from sensiservo.features.distance import distance_rows
     from sensiservo.features.point import point_rows
 
@@ -263,7 +267,13 @@ def test_scalar_helpers_equal_their_numpy_twins(rng):
         np.testing.assert_allclose(kernels._point_rotation_rates(x, y, *w), L_xw(np.array([[x, y]])) @ w, rtol=0, atol=1e-14)
         np.testing.assert_allclose(kernels._xv_transpose(x, y, 1 / z, *e), L_xv(np.array([[x, y]]), np.array([z])).T @ e, rtol=0, atol=1e-14)
         np.testing.assert_allclose(kernels._lw_row(rho, theta), L_lw(np.array([[rho, theta]]))[0, :2], rtol=0, atol=1e-15)
-        np.testing.assert_allclose(kernels._line_error(rho, theta, rho_d, theta_d), line_difference([rho, theta], [rho_d, theta_d]), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(kernels._line_error(rho, theta, rho_d, theta_d, True, 0.0), line_difference([rho, theta], [rho_d, theta_d]), rtol=0, atol=1e-15)
+        Lc, Ld = np.column_stack([rng.uniform(-0.6, 0.6, 4), rng.uniform(-np.pi, np.pi, 4)]), np.column_stack([rng.uniform(-0.6, 0.6, 4), rng.uniform(-np.pi, np.pi, 4)])
+        mu = kernels._angle_mean(Lc, Ld)
+        assert mu == pytest.approx(float(circular_mean(wrap_angle(Lc[:, 1] - Ld[:, 1]))), abs=1e-14)
+        ref = directed_line_difference(Lc, Ld)
+        for j in range(4):
+            np.testing.assert_allclose(kernels._line_error(*Lc[j], *Ld[j], False, mu), [ref[0][j], ref[1][j]], rtol=0, atol=1e-14)
         d, *row = kernels._distance_row(x, y, 1 / z, rho, np.cos(theta), np.sin(theta), 1 / z0)
         ref = distance_rows(*(np.array([a]) for a in (x, y, z, rho, theta, z0, 0.0)))[0]
         np.testing.assert_allclose(row, ref[:5], rtol=0, atol=1e-14)
@@ -282,3 +292,18 @@ def test_layout_views_and_pack():
         kernels.PROPOSED_PARAMS.pack(gain_w=1.0)
     with pytest.raises(AttributeError):
         v.no_such_field
+
+
+@pytest.mark.parametrize("kw", [{}, {"line_angles": "undirected", "derotate": False, "limits": StepLimits(rule="per_axis")}])
+def test_proposed_kernel_equals_reference_at_any_rotation_about_the_axis(rng, kw):
+    """Current views turned by up to a half turn about the optical axis and shifted so that
+    lines cross the image centre: directed errors near +-pi, signed distances, de-rotation."""
+    from groundtruth import rotation
+
+    law = PartiallyDecoupledIBVS(**kw)
+    for a in np.radians(np.r_[rng.uniform(-180, 180, 60), 179.9, -179.9, 180.0, 90.0]):
+        C = random_rectangle(rng, centre=0.5) @ rotation([0, 0, 1], a).T
+        Cd = random_rectangle(rng, tilt_deg=(0.0, 5.0), dist=(0.45, 0.5), centre=0.02)
+        zp, z0 = rectangle_truth(C)[:2]
+        cur, des = FeatureSet.from_corners(project(C)), FeatureSet.from_corners(project(Cd))
+        assert_same_step(*both(law, cur, des, DepthEstimate(zp, z0)))

@@ -185,7 +185,7 @@ def test_too_few_lines():
 
 def test_parallel_lines_rank_deficient():
     cur, des, d = good()
-    par = lambda f: FeatureSet(f.points, np.array([[0.1, 0.2], [0.2, 0.2], [0.3, 0.2]]), ())  # noqa: E731
+    par = lambda f: FeatureSet(f.points, np.array([[0.1, 0.2], [0.2, 0.2], [0.3, 0.2]]), (), np.ones(3))  # noqa: E731
     with pytest.raises(ServoInputError, match="rank"):
         PartiallyDecoupledIBVS().step(par(cur), par(des), DepthEstimate(d.points, d.lines_z0[:3], d.lines_lt[:3]))
 

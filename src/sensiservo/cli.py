@@ -18,6 +18,9 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help="Image-based 
 err = Console(stderr=True, soft_wrap=True)  # error messages must stay greppable, not wrapped
 
 
+MOVERS = ("arm", "ideal")
+
+
 def _fail(msg: str, code: int = 2):
     err.print(f"[bold red]error:[/] {msg}")
     raise typer.Exit(code=code)
@@ -30,6 +33,7 @@ def run(
     seed: int | None = typer.Option(None, help="noise seed (default: the scenario's)"),
     out: Path | None = typer.Option(None, help="output folder (default ./sensiservo-out/<timestamp>/)"),
     features_only: bool = typer.Option(False, "--features-only", help="feature-level simulation: exact projection plus noise, no images"),
+    mover: str = typer.Option("arm", help="arm: the UP6 model (pose commands, eq. 36, IK); ideal: the camera moves by exactly the command"),
     as_json: bool = typer.Option(False, "--json", help="print the summary JSON to stdout, nothing else"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress and no table"),
 ) -> None:
@@ -45,6 +49,8 @@ def run(
     bad = [m for m in methods if m not in METHODS]
     if bad:
         _fail(f"unknown method {', '.join(bad)}; choose from {', '.join(METHODS)} or all")
+    if mover not in MOVERS:
+        _fail(f"unknown mover {mover!r}; choose from {', '.join(MOVERS)}")
     seed = sc.seed if seed is None else seed
     out = out or Path("sensiservo-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
     # a table of 12 columns needs more than the 80 columns rich assumes when not on a terminal
@@ -57,7 +63,7 @@ def run(
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=Console(stderr=True), disable=quiet, transient=True) as progress:
         for m in methods:
             task = progress.add_task(f"{m:>8}", total=sc.servo.max_steps)
-            runs.append(run_method(m, sc, features_only=features_only, seed=seed, on_step=lambda k, r, t=task: progress.update(t, completed=k + 1)))
+            runs.append(run_method(m, sc, features_only=features_only, seed=seed, arm=mover == "arm", on_step=lambda k, r, t=task: progress.update(t, completed=k + 1)))
             progress.update(task, completed=sc.servo.max_steps)
     summary = {"scenario": sc.name, "seed": int(seed), "results": [summary_row(r) for r in runs]}
     _write_outputs(out, sc, runs, summary)
@@ -385,6 +391,52 @@ def bench(
     for r in rows:
         t.add_row(*r)
     Console().print(t)
+
+
+@app.command()
+def suite(
+    methods: str = typer.Option("all", help="comma-separated methods (proposed, 2.5d, ibvs, pbvs) or all"),
+    mover: str = typer.Option("ideal", help="ideal (the law alone) or arm (the UP6 model)"),
+    out: Path | None = typer.Option(None, help="folder for suite.json and the figure (default ./sensiservo-out/suite-<timestamp>/)"),
+    max_steps: int = typer.Option(100, min=1, help="servo steps per case before max_steps"),
+    as_json: bool = typer.Option(False, "--json", help='print {"cases": [...]} to stdout, nothing else'),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress and no table"),
+) -> None:
+    """The canonical benchmark suite: every method on the literature's hard cases (rotation
+    about the optical axis up to 180 deg, retreat and approach, tilted views, a combined large
+    motion, wrong depths), feature level, desired camera 800 mm from the board."""
+    from .report.suite import plot_suite
+    from .sim.experiment import METHODS
+    from .sim.suite import SUITE_FIELDS, canonical_cases, run_suite
+
+    ms = METHODS if methods == "all" else tuple(m.strip() for m in methods.split(","))
+    bad = [m for m in ms if m not in METHODS]
+    if bad:
+        _fail(f"unknown method {', '.join(bad)}; choose from {', '.join(METHODS)} or all")
+    if mover not in MOVERS:
+        _fail(f"unknown mover {mover!r}; choose from {', '.join(MOVERS)}")
+    cases = canonical_cases()
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=Console(stderr=True), disable=quiet or as_json, transient=True) as progress:
+        task = progress.add_task("suite", total=len(cases) * len(ms))
+        rows = run_suite(ms, mover, cases, on_row=lambda r: progress.advance(task), max_steps=max_steps)
+    rows = [{k: r[k] for k in SUITE_FIELDS} for r in rows]
+    out = out or Path("sensiservo-out") / ("suite-" + datetime.now().strftime("%Y%m%d-%H%M%S"))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "suite.json").write_text(json.dumps({"cases": rows}, indent=2) + "\n")
+    plot_suite(rows, cases, out / "suite.png")
+    if as_json:
+        sys.stdout.write(json.dumps({"cases": rows}) + "\n")
+        return
+    if quiet:
+        return
+    t = Table(title=f"sensiservo suite ({mover} mover, feature level, desired 800 mm)")
+    for c in ("case", "method", "converged", "steps", "max retreat mm", "min border px", "path mm", "stop reason"):
+        t.add_column(c)
+    for r in rows:
+        t.add_row(r["name"], r["method"], "yes" if r["converged"] else "no", str(r["steps"]), f"{r['max_retreat_mm']:.0f}",
+                  f"{r['min_border_margin_px']:.0f}", f"{r['path_length_mm']:.0f}", r["stop_reason"][:60])
+    Console(width=None if sys.stdout.isatty() else 160).print(t)
+    Console().print(f"suite.json and suite.png in [bold]{out}[/]")
 
 
 @app.command()

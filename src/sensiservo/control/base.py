@@ -150,6 +150,10 @@ class ServoLaw(ABC):
                 raise ServoInputError(f"{self.name} needs depth estimates (run the active step first)")
             depth.check(current)
 
+    def error(self, current: FeatureSet, desired: FeatureSet) -> FeatureError:
+        """``current - desired`` as this law compares them (``FeatureSet.error``)."""
+        return current.error(desired)
+
     def reset(self) -> None:
         """Forget any state carried between steps (call at the start of a new servo run)."""
 
@@ -178,7 +182,7 @@ class ServoLaw(ABC):
     def _reference_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:
         """The NumPy step: validate, :meth:`_command`, convergence, limits."""
         self.validate(current, desired, depth)
-        err = current.error(desired)
+        err = self.error(current, desired)
         diag = StepDiagnostics(errors=err.max_abs())
         twist = np.asarray(self._command(current, desired, depth, err, diag), dtype=float)
         if not np.all(np.isfinite(twist)):

@@ -29,10 +29,11 @@ class ClassicalIBVS(ServoLaw):
         super().__init__(gain_rotation, gain_translation, thresholds, limits)
         self.gains = np.array([gain_translation] * 3 + [gain_rotation] * 3)
 
-    def kernel_params(self) -> tuple[np.ndarray, float, float, float, float]:
-        """``(gains, max_t, max_r, point threshold, max_cond)`` for :func:`kernels.ibvs_step`."""
+    def kernel_params(self) -> tuple[np.ndarray, float, float, bool, float, float]:
+        """``(gains, max_t, max_r, per_axis, point threshold, max_cond)`` for :func:`kernels.ibvs_step`."""
         lim = self.limits
-        return (self.gains, np.inf if lim is None else lim.max_translation_m, np.inf if lim is None else lim.max_rotation_rad, self.thresholds.point, kernels.MAX_COND)
+        per_axis = lim is not None and lim.rule == "per_axis"
+        return (self.gains, np.inf if lim is None else lim.max_translation_m, np.inf if lim is None else lim.max_rotation_rad, per_axis, self.thresholds.point, kernels.MAX_COND)
 
     def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
         n = current.n_points

@@ -6,30 +6,58 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["StepLimits", "Thresholds", "limit_step"]
+__all__ = ["StepLimits", "Thresholds", "limit_step", "LIMIT_RULES"]
+
+
+LIMIT_RULES = ("scale", "per_axis")
 
 
 @dataclass(frozen=True)
 class StepLimits:
-    """Largest camera motion per control step, per axis: the paper's 5 deg and 200 mm."""
+    """Largest camera motion per control step, per axis: the paper's 5 deg and 200 mm.
+
+    ``rule`` says what happens to a step over a limit:
+
+    - ``"scale"`` (default): the whole step ``[v, w]`` is scaled by one factor until every axis
+      fits. Its direction is kept, so the proposed law's compensation ``v_caw`` (eq. 24, linear
+      in ``w``) still matches the rotation it was computed for.
+    - ``"per_axis"``: each axis is clipped to its limit separately, as the paper's §IV-B words it
+      ("the orientation adjustment of one step for each direction was limited to 5 deg"); the
+      step's direction changes. The proposed law then clips ``w`` *before* computing ``v_caw``
+      so that the compensation is the one for the rotation actually made. The ``paper`` preset
+      of ``PartiallyDecoupledIBVS`` uses this rule.
+    """
 
     max_rotation_rad: float = np.radians(5.0)
     max_translation_m: float = 0.200
+    rule: str = "scale"
 
     def __post_init__(self) -> None:
         if not (self.max_rotation_rad > 0 and self.max_translation_m > 0):
             raise ValueError("StepLimits: limits must be > 0")
+        if self.rule not in LIMIT_RULES:
+            raise ValueError(f"StepLimits: rule must be one of {LIMIT_RULES}, got {self.rule!r}")
 
 
 def limit_step(twist: np.ndarray, limits: StepLimits | None) -> tuple[np.ndarray, float]:
-    """Scale the whole step ``[v, w]`` by one factor so that every axis fits its limit.
+    """Apply the per-step limits to ``[v, w]`` by the limits' rule (see :class:`StepLimits`).
 
-    The direction of the 6-vector is kept (never clipped per axis: clipping would break the
-    rotation compensation, eq. 24, which pairs v_caw with w). Returns ``(twist, scale)``,
-    ``scale <= 1``; ``scale < 1`` means the step was limited.
+    Returns ``(twist, scale)``: for ``"scale"`` the factor applied (``<= 1``); for
+    ``"per_axis"`` the smallest ratio of a clipped axis to its request (1 when nothing was
+    clipped). ``scale < 1`` means the step was limited.
+
+    >>> limit_step(np.array([0.0, 0, 0.4, 0, 0, 0.0]), StepLimits())[1]
+    0.5
+    >>> limit_step(np.array([0.4, 0.1, 0, 0, 0, 0.0]), StepLimits(rule="per_axis"))[0][:2].tolist()
+    [0.2, 0.1]
     """
     if limits is None:
         return twist, 1.0
+    if limits.rule == "per_axis":
+        cap = np.array([limits.max_translation_m] * 3 + [limits.max_rotation_rad] * 3)
+        clipped = np.clip(twist, -cap, cap)
+        big = np.abs(twist) > cap
+        return clipped, float(np.min(cap[big] / np.abs(twist[big]))) if np.any(big) else 1.0
     t = np.max(np.abs(twist[:3]))
     r = np.max(np.abs(twist[3:]))
     scale = min(1.0, limits.max_translation_m / t if t > 0 else np.inf, limits.max_rotation_rad / r if r > 0 else np.inf)

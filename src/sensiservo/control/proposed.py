@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..features import FeatureSet
+from ..features import FeatureSet, circular_mean
 from ..features.distance import distance_rows
 from ..features.point import point_rows
 from . import kernels
@@ -63,8 +63,10 @@ def L_xw(points: np.ndarray) -> np.ndarray:
 def area_rows(features: FeatureSet, depth: DepthEstimate, use_lambda_theta: bool = False) -> np.ndarray:
     """Eq. (18): interaction rows ``L_s = L_d1 d2 + L_d2 d1`` of every area, ``(k, 6)``.
 
-    The distance rows are eq. (16) with its vz sign corrected (``features.distance_L``); with
-    ``use_lambda_theta`` they include the lines' estimated ``lambda_theta`` (exact rows).
+    The distance rows are eq. (16) with its vz sign corrected (``features.distance_L``), in
+    the lines' oriented form (``FeatureSet.oriented_lines``: the same rows, signed with the
+    distances); with ``use_lambda_theta`` they include the lines' estimated ``lambda_theta``
+    (exact rows).
     """
     if not features.areas:
         return np.zeros((0, 6))
@@ -75,7 +77,10 @@ def area_rows(features: FeatureSet, depth: DepthEstimate, use_lambda_theta: bool
     k = len(a)
     j = np.concatenate([a[:, 1], a[:, 2]])  # both distances of every area in one pass
     lt = depth.lines_lt[j] if (use_lambda_theta and depth.lines_lt is not None) else np.zeros(2 * k)
-    rows = distance_rows(np.tile(p[:, 0], 2), np.tile(p[:, 1], 2), np.tile(z, 2), features.lines[j, 0], features.lines[j, 1], depth.lines_z0[j], lt)
+    lines = features.oriented_lines  # the distances' own form (signed when directed)
+    if features.directions is not None:
+        lt = lt * features.directions[j]  # lambda_theta of the (rho, theta) form changes sign with it
+    rows = distance_rows(np.tile(p[:, 0], 2), np.tile(p[:, 1], 2), np.tile(z, 2), lines[j, 0], lines[j, 1], depth.lines_z0[j], lt)
     return rows[:k] * d2[:, None] + rows[k:] * d1[:, None]  # eq. (18), area_L without its input checks
 
 
@@ -96,6 +101,24 @@ def compensation(L_xv_pinv: np.ndarray, L_xw_: np.ndarray, w: np.ndarray) -> np.
     return -L_xv_pinv @ (L_xw_ @ w)
 
 
+def derotated_point_error(points: np.ndarray, desired: np.ndarray, mu: float) -> np.ndarray:
+    """The point error the position law (27) regulates: ``x_i - R(mu) x_i*``, ``(n, 2)``.
+
+    ``mu`` is the circular mean of the line-angle errors (``features.circular_mean``): a
+    rotation of the camera by ``-mu`` about its optical axis turns every line and every
+    point by ``mu`` about the image origin, exactly, wherever the target is. ``R(mu) x*`` is
+    where the desired points are seen while that rotation remains, so the error above holds
+    only what the rotation will not remove. Without it the position law reads the point
+    error that the remaining orientation error leaves as a translation error (a half turn
+    about the axis puts every point at ``-x*``: the law then drives the board out of view).
+    The rows of ``L_xsv`` (28) need no change: ``d/dv (R(-mu) x) = R(-mu) L_xv``, and
+    ``R`` is orthogonal, so the least-squares translation is the same as for the raw rows
+    with this error (docs/equations.md).
+    """
+    c, s = np.cos(mu), np.sin(mu)
+    return points - np.column_stack([c * desired[:, 0] - s * desired[:, 1], s * desired[:, 0] + c * desired[:, 1]])
+
+
 def position_step(L_xsv_pinv: np.ndarray, e_points: np.ndarray, e_areas: np.ndarray, S_w: np.ndarray, gain: float, sign: float = 1.0) -> np.ndarray:
     """Eq. (27): ``v_cap = -lambda_v L_xsv^+ [Delta x; Delta S + sign * S_dot_w T_c]``.
 
@@ -106,6 +129,10 @@ def position_step(L_xsv_pinv: np.ndarray, e_points: np.ndarray, e_areas: np.ndar
     """
     e = np.concatenate([e_points.ravel(), e_areas + sign * S_w])
     return -gain * (L_xsv_pinv @ e)
+
+
+LINE_ANGLES = ("directed", "undirected")
+PRESETS = ("default", "paper")
 
 
 class PartiallyDecoupledIBVS(ServoLaw):
@@ -125,6 +152,23 @@ class PartiallyDecoupledIBVS(ServoLaw):
     use_lambda_theta
         Use the lines' estimated ``lambda_theta`` (full theta rows) in the orientation law
         and the area rows instead of the paper's rotation-only eq. (12). Off by default.
+    line_angles
+        ``"directed"`` (default): each line oriented from corner ``j`` to ``j + 1``, angle
+        errors over the full circle, taken about their circular mean
+        (``features.directed_line_difference``); both feature sets must carry directions.
+        ``"undirected"``: the paper's comparison modulo pi (a rotation beyond 90 deg about the
+        optical axis reads as its supplement: the law turns the wrong way).
+    derotate
+        Regulate the point error ``x - R(mu) x*`` (:func:`derotated_point_error`) instead of
+        ``x - x*``: the translation does not chase the point motion that the remaining
+        rotation about the optical axis will undo. On by default; the paper has no such term.
+    limits
+        Per-step limits; with ``rule="per_axis"`` the rotation is clipped before the
+        compensation is computed (see :class:`~sensiservo.control.StepLimits`).
+
+    ``PartiallyDecoupledIBVS.preset("paper")`` is the law as printed in its choices
+    (undirected line angles, no de-rotation, per-axis limits) with the errata corrected;
+    ``preset("default")`` is the constructor's defaults.
     """
 
     name = "proposed"
@@ -139,8 +183,14 @@ class PartiallyDecoupledIBVS(ServoLaw):
         use_lambda_theta: bool = False,
         thresholds: Thresholds | None = None,
         limits: StepLimits | None = StepLimits(),
+        line_angles: str = "directed",
+        derotate: bool = True,
     ):
         super().__init__(gain_rotation, gain_translation, thresholds, limits)
+        if line_angles not in LINE_ANGLES:
+            raise ValueError(f"line_angles must be one of {LINE_ANGLES}, got {line_angles!r}")
+        self.line_angles = line_angles
+        self.derotate = bool(derotate)
         if monitor_limit is not None and not monitor_limit > 0:
             raise ValueError("monitor_limit must be > 0 or None")
         if area_rotation_sign not in (1.0, -1.0, 1, -1):
@@ -148,6 +198,24 @@ class PartiallyDecoupledIBVS(ServoLaw):
         self.monitor_limit = monitor_limit
         self.area_rotation_sign = float(area_rotation_sign)
         self.use_lambda_theta = bool(use_lambda_theta)
+
+    @classmethod
+    def preset(cls, name: str, **kw) -> "PartiallyDecoupledIBVS":
+        """``"default"``: the constructor's defaults. ``"paper"``: the paper's own choices --
+        undirected line angles, no de-rotation, each axis clipped to 5 deg / 200 mm (§IV-B) --
+        with its printed errors corrected. Keyword arguments override either."""
+        if name == "paper":
+            lim = kw.pop("limits", StepLimits(rule="per_axis"))
+            return cls(**{"line_angles": "undirected", "derotate": False, "limits": lim, **kw})
+        if name == "default":
+            return cls(**kw)
+        raise ValueError(f"unknown preset {name!r}; choose from {PRESETS}")
+
+    def error(self, current: FeatureSet, desired: FeatureSet):
+        try:
+            return current.error(desired, lines=self.line_angles)
+        except ValueError as e:
+            raise ServoInputError(f"{e} (or use line_angles='undirected')") from None
 
     def kernel_params(self) -> np.ndarray:
         """The parameter vector of :func:`kernels.proposed_step` (laid out by ``kernels.PROPOSED_PARAMS``)."""
@@ -158,6 +226,8 @@ class PartiallyDecoupledIBVS(ServoLaw):
             monitor=inf if self.monitor_limit is None else self.monitor_limit, sign=self.area_rotation_sign,
             max_t=inf if lim is None else lim.max_translation_m, max_r=inf if lim is None else lim.max_rotation_rad,
             t_angle=t.angle, t_point=t.point, t_area=t.area, max_cond=kernels.MAX_COND,
+            undirected=float(self.line_angles == "undirected"), derotate=float(self.derotate),
+            per_axis=float(lim is not None and lim.rule == "per_axis"),
         )
 
     _areas_cache: dict = {}
@@ -181,12 +251,13 @@ class PartiallyDecoupledIBVS(ServoLaw):
             or m < 3
             or len(depth.points) != n
             or len(depth.lines_z0) != m
+            or (self.line_angles == "directed" and (current.directions is None or desired.directions is None))
         ):
             return None  # the reference path computes it, or raises the explicit error
         out = np.empty(kernels.PROPOSED.size)
         sw = np.empty(len(areas))
         kernels.proposed_step(
-            current.points, current.lines, desired.points, desired.lines, desired.area_values(),
+            current.points, current.oriented_lines, desired.points, desired.oriented_lines, desired.area_values(),
             depth.points, depth.lines_z0, self.areas_array(areas), self.kernel_params(), out, sw,
         )
         if out[kernels.PROPOSED.index("status")] != kernels.STATUS_OK:
@@ -225,11 +296,13 @@ class PartiallyDecoupledIBVS(ServoLaw):
         Lxw = L_xw(current.points)
         Ls = area_rows(current, depth, self.use_lambda_theta)
         (Llw_pinv, diag.matrices["L_lw"]), (Lxv_pinv, diag.matrices["L_xv"]), (Lxsv_pinv, diag.matrices["L_xsv"]) = pinv_columns3(
-            [L_lw(current.lines), Lxv, np.vstack([Lxv, Ls[:, :3]])], ["L_lw (eq. 19)", "L_xv (eq. 25)", "L_xsv (eq. 28)"]
+            [L_lw(current.oriented_lines), Lxv, np.vstack([Lxv, Ls[:, :3]])], ["L_lw (eq. 19)", "L_xv (eq. 25)", "L_xsv (eq. 28)"]
         )
+        e_points = derotated_point_error(current.points, desired.points, float(circular_mean(err.line_theta))) if self.derotate else err.points
+
         def position(w):
             S_w = Ls[:, 3:5] @ w[:2]  # eq. (26); the wz column of L_s is exactly 0
-            return position_step(Lxsv_pinv, err.points, err.areas, S_w, self.gain_translation, self.area_rotation_sign), S_w
+            return position_step(Lxsv_pinv, e_points, err.areas, S_w, self.gain_translation, self.area_rotation_sign), S_w
 
         w = orientation_step(Llw_pinv, err.line_theta, self.gain_rotation)
         if self.use_lambda_theta:
@@ -237,6 +310,10 @@ class PartiallyDecoupledIBVS(ServoLaw):
             # (full theta row); ask the rotation for the remainder only.
             Ltv = L_theta_v(current.lines, depth.lines_lt)
             w = orientation_step(Llw_pinv, err.line_theta, self.gain_rotation, Ltv @ (position(w)[0] + compensation(Lxv_pinv, Lxw, w)))
+        if self.limits is not None and self.limits.rule == "per_axis":
+            # clip the rotation before the compensation (23)-(25) is computed from it, so that
+            # v_caw is the translation for the rotation actually made
+            w = np.clip(w, -self.limits.max_rotation_rad, self.limits.max_rotation_rad)
         gain_w = self.gain_rotation
         v_caw = compensation(Lxv_pinv, Lxw, w)
         n_caw = float(np.linalg.norm(v_caw))

@@ -13,6 +13,9 @@ Pure functions on numpy arrays; each cites its equation. Twist order is
 from .distance import area_L, distance_L
 from .featureset import RECTANGLE_AREAS, RECTANGLE_AREAS_ALL, FeatureError, FeatureSet
 from .geometry import (
+    circular_mean,
+    directed_line_difference,
+    directed_lines,
     foot_point,
     intersect,
     line_difference,
@@ -51,6 +54,9 @@ __all__ = [
     "line_through",
     "intersect",
     "line_difference",
+    "directed_lines",
+    "directed_line_difference",
+    "circular_mean",
     "foot_point",
     "neighbour_points",
     "point_line_distance",

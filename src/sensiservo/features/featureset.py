@@ -1,7 +1,10 @@
 """A set of image features of one view: points, lines and area sizes (paper §II, Fig. 4).
 
 Identity is positional: point ``i`` and line ``j`` of a current set correspond to point
-``i`` and line ``j`` of the desired set. For the paper's rectangle (Fig. 4), points are
+``i`` and line ``j`` of the desired set. A set built from tracked corners also knows each
+line's *direction* (corner ``j`` -> ``j + 1``, ``directions``): line angles are then compared
+over the full circle and point-to-line distances keep their sign when a line crosses the
+image centre (``features.directed_lines``). For the paper's rectangle (Fig. 4), points are
 A, B, C, D clockwise from the top-left and line ``j`` joins point ``j`` and ``j + 1``
 (line 1 = AB, 2 = BC, 3 = CD, 4 = DA; Tables I-II). An area size is defined by
 ``(point, line_a, line_b)``: ``S = d(point, line_a) * d(point, line_b)`` (eqs. 13, 17), a
@@ -24,7 +27,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .geometry import area_distances, line_difference, polygon_lines
+from .geometry import area_distances, directed_line_difference, directed_lines, line_difference, polygon_line_directions, polygon_lines
 
 __all__ = ["FeatureSet", "FeatureError", "RECTANGLE_AREAS"]
 
@@ -50,11 +53,16 @@ class FeatureError:
 
 @dataclass(frozen=True)
 class FeatureSet:
-    """Points ``(n, 2)`` and lines ``(m, 2)`` as ``(rho, theta)`` on the normalized plane, plus area definitions."""
+    """Points ``(n, 2)`` and lines ``(m, 2)`` as ``(rho, theta)`` on the normalized plane, plus area definitions.
+
+    ``directions`` ``(m,)`` (optional, +1/-1): each line's direction as in
+    :func:`~sensiservo.features.directed_lines`; None for lines known only as ``(rho, theta)``.
+    """
 
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     lines: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     areas: tuple[tuple[int, int, int], ...] = ()
+    directions: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pts = np.asarray(self.points, dtype=float).reshape(-1, 2)
@@ -63,6 +71,12 @@ class FeatureSet:
             raise ValueError("FeatureSet: features must be finite")
         if np.any(lns[:, 0] < 0):
             raise ValueError("FeatureSet: lines must have rho >= 0 (use features.normalize_line)")
+        if self.directions is not None:
+            dirs = np.asarray(self.directions, dtype=float).ravel()
+            if dirs.shape != (len(lns),) or not np.all(np.abs(dirs) == 1.0):
+                raise ValueError(f"FeatureSet: directions must be one +1/-1 per line ({len(lns)}), got {self.directions!r}")
+            dirs.flags.writeable = False
+            object.__setattr__(self, "directions", dirs)
         areas = tuple(tuple(int(i) for i in a) for a in self.areas)
         for a in areas:
             if len(a) != 3 or not (0 <= a[0] < len(pts)) or not all(0 <= j < len(lns) for j in a[1:]):
@@ -78,9 +92,11 @@ class FeatureSet:
 
     @classmethod
     def from_corners(cls, corners: ArrayLike, areas: tuple[tuple[int, int, int], ...] = RECTANGLE_AREAS) -> "FeatureSet":
-        """Points = the corners; line ``j`` through corners ``j`` and ``j+1`` (closed polygon)."""
+        """Points = the corners; line ``j`` through corners ``j`` and ``j+1`` (closed polygon),
+        directed from corner ``j`` to ``j + 1``."""
         c = np.asarray(corners, dtype=float).reshape(-1, 2)
-        return cls(points=c, lines=polygon_lines(c), areas=areas)
+        lines = polygon_lines(c)
+        return cls(points=c, lines=lines, areas=areas, directions=polygon_line_directions(c, lines))
 
     @property
     def n_points(self) -> int:
@@ -91,11 +107,25 @@ class FeatureSet:
         return len(self.lines)
 
     @cached_property
+    def oriented_lines(self) -> np.ndarray:
+        """The lines in directed form ``(rho_s, theta_d)`` when their directions are known,
+        else ``(rho, theta)`` as given. Distances (eq. 13) and the laws use this form: the
+        interaction rows are the same in both, and distances keep their sign across the
+        image centre."""
+        if self.directions is None:
+            return self.lines
+        out = directed_lines(self.lines, self.directions)
+        out.flags.writeable = False
+        return out
+
+    @cached_property
     def _distances(self) -> tuple[np.ndarray, np.ndarray]:
-        return area_distances(self.points, self.lines, self.areas)
+        return area_distances(self.points, self.oriented_lines, self.areas)
 
     def distances(self) -> tuple[np.ndarray, np.ndarray]:
-        """The two point-to-line distances ``(d1, d2)`` of each area (eq. 13), each ``(k,)``.
+        """The two point-to-line distances ``(d1, d2)`` of each area (eq. 13), each ``(k,)``,
+        signed by the lines' directions when known (so an area keeps its sign when the image
+        centre leaves the quadrilateral; with ``rho >= 0`` lines the sign follows the centre).
 
         Computed once per (immutable) feature set: the law, its error and its area rows all need them.
         """
@@ -115,14 +145,32 @@ class FeatureSet:
                 f"areas {self.areas} vs {other.areas}"
             )
 
-    def error(self, desired: "FeatureSet") -> FeatureError:
+    def error(self, desired: "FeatureSet", lines: str = "auto") -> FeatureError:
         """Current minus desired, group by group (eq. 22 needs the wrapped theta error).
 
-        Lines are compared as undirected (``features.line_difference``): a line that crossed
-        the image centre has theta flipped by pi under ``rho >= 0``, which is no rotation.
+        ``lines``: how line angles are compared.
+
+        - ``"directed"``: over the full circle with the lines' directions
+          (:func:`~sensiservo.features.directed_line_difference`: a rotation of 100 deg about
+          the optical axis reads 100 deg, a half turn reads a half turn for every line). Both
+          sets must know their directions.
+        - ``"undirected"``: as image lines, modulo pi (``features.line_difference``; the
+          paper's comparison): a line that crossed the image centre has theta flipped by pi
+          under ``rho >= 0``, which is no rotation; a rotation beyond 90 deg reads as its
+          supplement.
+        - ``"auto"``: directed when both sets know their directions, else undirected.
         """
         self.check_matches(desired)
-        drho, dtheta = line_difference(self.lines, desired.lines)
+        if lines == "auto":
+            lines = "directed" if self.directions is not None and desired.directions is not None else "undirected"
+        if lines == "directed":
+            if self.directions is None or desired.directions is None:
+                raise ValueError("directed line comparison needs both feature sets' line directions (FeatureSet.from_corners, or directions=...)")
+            drho, dtheta = directed_line_difference(self.oriented_lines, desired.oriented_lines)
+        elif lines == "undirected":
+            drho, dtheta = line_difference(self.oriented_lines, desired.oriented_lines)
+        else:
+            raise ValueError(f"lines must be 'directed', 'undirected' or 'auto', got {lines!r}")
         return FeatureError(
             points=self.points - desired.points,
             line_theta=dtheta,

@@ -26,6 +26,10 @@ __all__ = [
     "point_line_distance",
     "line_difference",
     "polygon_lines",
+    "polygon_line_directions",
+    "directed_lines",
+    "directed_line_difference",
+    "circular_mean",
     "area_distances",
 ]
 
@@ -150,6 +154,69 @@ def line_difference(lines: ArrayLike, reference: ArrayLike) -> tuple[np.ndarray,
     drho = np.where(flip, l[..., 0] + r[..., 0], l[..., 0] - r[..., 0])
     dth = np.where(flip, wrap_angle(dth - np.pi), dth)
     return drho, dth
+
+
+def directed_lines(lines: ArrayLike, directions: ArrayLike) -> np.ndarray:
+    """Lines ``(..., m, 2)`` (``rho >= 0``) in their *directed* form ``(rho_s, theta_d)``.
+
+    A tracked line runs from corner ``j`` to corner ``j + 1``; its directed normal is that
+    direction turned by -90 deg, ``n_d = (d_y, -d_x) / |d|``, and ``theta_d`` its angle in
+    ``(-pi, pi]``. ``directions`` ``(..., m)`` is +1 where ``n_d`` is the ``rho >= 0`` normal
+    and -1 where it is the opposite one; then the same line is ``(-rho, theta + pi)``, so
+    ``rho_s`` is signed. Unlike ``(rho, theta)``, the directed form is continuous when the
+    line crosses the image centre, and ``theta_d`` turns through the full circle with the
+    camera. The interaction rows of eq. (11) are the same in both forms (docs/equations.md).
+
+    >>> directed_lines([[0.2, np.pi / 2]], [-1]).round(6).tolist()
+    [[-0.2, -1.570796]]
+    """
+    l = np.asarray(lines, dtype=float)
+    sgn = np.asarray(directions, dtype=float)
+    return np.stack([sgn * l[..., 0], np.where(sgn > 0, l[..., 1], wrap_angle(l[..., 1] + np.pi))], axis=-1)
+
+
+def polygon_line_directions(corners: ArrayLike, lines: ArrayLike) -> np.ndarray:
+    """The ``directions`` (+1/-1, see :func:`directed_lines`) of a closed polygon's lines
+    ``(..., n, 2)`` (line ``j`` through corners ``j`` and ``j + 1``, ``rho >= 0``)."""
+    c = np.asarray(corners, dtype=float)
+    d = np.roll(c, -1, axis=-2) - c
+    l = np.asarray(lines, dtype=float)
+    # n_rho . n_d with n_d = (d_y, -d_x): the two normals are parallel, so this is +-|d|
+    dot = np.cos(l[..., 1]) * d[..., 1] - np.sin(l[..., 1]) * d[..., 0]
+    return np.where(dot >= 0, 1.0, -1.0)
+
+
+def circular_mean(angles: ArrayLike, axis: int = -1) -> np.ndarray:
+    """Mean direction of angles (rad), ``atan2(sum sin, sum cos)``; 0 where they cancel.
+
+    >>> float(np.degrees(circular_mean(np.radians([179.0, -179.0])))).__round__(6)
+    180.0
+    """
+    a = np.asarray(angles, dtype=float)
+    s, c = np.sin(a).sum(axis), np.cos(a).sum(axis)
+    return np.where(np.hypot(s, c) > 1e-12 * a.shape[axis], np.arctan2(s, c), 0.0)
+
+
+def directed_line_difference(lines: ArrayLike, reference: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """``(drho, dtheta)`` of directed lines ``(..., m, 2)`` against directed ``reference``.
+
+    ``drho = rho_s - rho_s*``; ``dtheta`` is each line's angle error taken nearest the
+    circular mean of all the lines' wrapped errors: ``mu + wrap(wrap(theta_d - theta_d*) -
+    mu)``. One rotation of the camera about its axis turns every line by the same angle, so
+    the errors agree; near a half turn, wrapping to ``(-pi, pi]`` alone would split them
+    between about +pi and -pi (noise decides), and the orientation law (22) would read two
+    opposite rotations that cancel. Taken about the mean they all read the same half turn.
+    The result can exceed pi in magnitude by the lines' spread about the mean.
+
+    >>> d = directed_line_difference([[0.1, np.radians(-179.0)], [0.2, np.radians(179.0)]], [[0.1, 0.0], [0.2, 0.0]])
+    >>> np.degrees(d[1]).round(6).tolist()
+    [181.0, 179.0]
+    """
+    l = np.asarray(lines, dtype=float)
+    r = np.asarray(reference, dtype=float)
+    dth = wrap_angle(l[..., 1] - r[..., 1])
+    mu = circular_mean(dth)
+    return l[..., 0] - r[..., 0], np.expand_dims(mu, -1) + wrap_angle(dth - np.expand_dims(mu, -1))
 
 
 def polygon_lines(corners: ArrayLike) -> np.ndarray:

@@ -31,7 +31,7 @@ from spatialmath import SE3
 from ..control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, ServoLaw, TriangulationDepthEstimator, kernels
 from ..control.depth import DepthReport
 from ..features import FeatureSet
-from ..features.geometry import area_distances, polygon_lines
+from ..features.geometry import area_distances, directed_lines, polygon_line_directions, polygon_lines
 from ..vision import Camera
 from .loop import PAPER_ACTIVE_STEP_MM, border_px, moved_points
 from .scene import RectangleTarget
@@ -271,7 +271,7 @@ def run_batch(
         if r is not None:
             out.reason[i], alive[i] = f"features_lost: at the desired pose: {r}", False
     areas = target.areas
-    d1, d2 = area_distances(Pd, Ld, areas)
+    d1, d2 = area_distances(Pd, directed_lines(Ld, polygon_line_directions(Pd, Ld)), areas)
     Sd = d1 * d2  # FeatureSet.area_values of each scene's desired view
 
     def sense(idx, Tk):
@@ -339,10 +339,11 @@ def run_batch(
 def _servo(law, kind, prm, ar, areas, P, L, Pd, Ld, Sd, Zp, Zl, Zlt, idx, out):
     """One law step for every live scene; returns (twists (k, 6), keep mask)."""
     k = len(idx)
+    D, Dd = polygon_line_directions(P, L), polygon_line_directions(Pd, Ld)  # lines run corner j -> j+1
     if kind == "proposed":
         res = np.empty((k, kernels.PROPOSED.size))
         sw = np.empty((k, len(areas)))
-        kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, res, sw)
+        kernels.proposed_step_batch(P, directed_lines(L, D), Pd, directed_lines(Ld, Dd), Sd, Zp, Zl, ar, prm, res, sw)
         r = kernels.PROPOSED.view(res)
         monitor = r.gain < law.gain_rotation
     else:
@@ -354,8 +355,8 @@ def _servo(law, kind, prm, ar, areas, P, L, Pd, Ld, Sd, Zp, Zl, Zlt, idx, out):
     keep = np.ones(k, bool)
     for i in np.flatnonzero(status != kernels.STATUS_OK):  # the reference path, as a single step
         s = idx[i]
-        cur = FeatureSet(points=P[i], lines=L[i], areas=areas)
-        des = FeatureSet(points=Pd[i], lines=Ld[i], areas=areas)
+        cur = FeatureSet(points=P[i], lines=L[i], areas=areas, directions=D[i])
+        des = FeatureSet(points=Pd[i], lines=Ld[i], areas=areas, directions=Dd[i])
         try:
             r = law._reference_step(cur, des, DepthEstimate(Zp[i], Zl[i], Zlt[i]))
         except ServoInputError as e:

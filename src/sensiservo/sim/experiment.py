@@ -19,6 +19,7 @@ from ..control import (
     PartiallyDecoupledIBVS,
     ScaledDepthEstimator,
     ServoLaw,
+    StepLimits,
     TriangulationDepthEstimator,
 )
 from .loop import ExactSensor, IdealMover, LoopResult, run_loop
@@ -41,8 +42,10 @@ PAPER_RESULTS = {
 def make_law(method: str, sc: Scenario) -> ServoLaw:
     """The law of ``method`` with the scenario's gains and thresholds."""
     kw = dict(gain_rotation=sc.servo.lambda_w_tc, gain_translation=sc.servo.lambda_v_tc, thresholds=sc.thresholds())
+    if sc.servo.preset == "paper":  # §IV-B/C: every method's steps clipped per axis
+        kw["limits"] = StepLimits(rule="per_axis")
     if method == "proposed":
-        return PartiallyDecoupledIBVS(**kw)
+        return PartiallyDecoupledIBVS.preset(sc.servo.preset, **kw)
     if method == "ibvs":
         return ClassicalIBVS(**kw)
     if method == "2.5d":

@@ -8,7 +8,8 @@ The field names are a contract (see the README)::
     [camera]   width_px, height_px, fx, fy, cx, cy, distortion = [k1, k2, p1, p2], pixel_noise_px
     [desired]  distance_mm, pose_mm_deg = [x, y, z, rx, ry, rz]   (optional)
     [initial]  offset_mm_deg = [dx, dy, dz, rx, ry, rz]
-    [servo]    lambda_w_tc, lambda_v_tc, thresholds = "paper" | "tight", max_steps, depth = "triangulation" | "paper", depth_scale
+    [servo]    lambda_w_tc, lambda_v_tc, thresholds = "paper" | "tight", max_steps, depth = "triangulation" | "paper", depth_scale,
+               preset = "default" | "paper"
     [errors]   focal_pct, principal_point_px = [du, dv], hand_eye_mm = [x, y, z], hand_eye_deg = [rx, ry, rz]
     [robot]    pose_noise = true | false, max_joint_step_deg      (additions to the contract)
     [render]   blur_px, noise_gray, gradient, clutter = true | false
@@ -94,6 +95,7 @@ class ServoCfg(_Section):
     max_steps: int = Field(60, ge=1, le=10000)
     depth: Literal["triangulation", "paper"] = Field("triangulation", description="depth estimator: windowed triangulation (ours) or eqs. (30)-(31)")
     depth_scale: float = Field(1.0, ge=0.1, le=10, description="robustness studies: every depth the controller uses is the estimate times this")
+    preset: Literal["default", "paper"] = Field("default", description="'paper': the paper's own choices (undirected line angles, no de-rotation, each axis clipped per step) for every method; 'default': ours (docs/control.md)")
 
 
 class ErrorsCfg(_Section):

@@ -33,7 +33,7 @@ from .jit import JIT, MAX_COND, STATUS_BAD_INPUT, STATUS_ILL, STATUS_OK, use_ker
 from .laws import ibvs_step, ibvs_step_batch, proposed_step, proposed_step_batch
 from .layout import IBVS, PROPOSED, PROPOSED_PARAMS, Layout, ResultView
 from .linalg import _gram_solve, _limit, _wrap, solve3, sym_eig
-from .rows import _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
+from .rows import _angle_mean, _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
 from .triangulation import T_INFORMATIVE, T_UNINFORMATIVE, _ray_line_depth, triangulation_update, triangulation_update_batch
 
 __all__ = [

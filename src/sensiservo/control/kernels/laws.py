@@ -10,11 +10,11 @@ import numpy as np
 from .jit import STATUS_BAD_INPUT, STATUS_ILL, _jit
 from .layout import (
     I_CONV, I_COND, I_EPOINT, I_OUT, I_SCALE, I_STATUS, I_TWIST,
-    K_GAIN_V, K_GAIN_W, K_MAX_COND, K_MAX_R, K_MAX_T, K_MONITOR, K_SIGN, K_T_ANGLE, K_T_AREA, K_T_POINT,
+    K_DEROTATE, K_GAIN_V, K_GAIN_W, K_MAX_COND, K_PER_AXIS, K_UNDIRECTED, K_MAX_R, K_MAX_T, K_MONITOR, K_SIGN, K_T_ANGLE, K_T_AREA, K_T_POINT,
     P_COND, P_CONV, P_EANGLE, P_EAREA, P_EPOINT, P_ERHO, P_GAIN, P_NCAW, P_OUT, P_SCALE, P_STATUS, P_SW, P_TWIST, P_VCAP, P_VCAW, P_W,
 )
 from .linalg import _gram_solve, _limit, solve3
-from .rows import _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
+from .rows import _angle_mean, _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
 
 
 @_jit
@@ -50,8 +50,10 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
     e_rho = 0.0
     g00 = g01 = g02 = g11 = g12 = 0.0
     b0 = b1 = b2 = 0.0
+    undirected = prm[K_UNDIRECTED] != 0.0
+    mu = _angle_mean(L, Ld)  # the lines' common rotation about the optical axis
     for j in range(m):
-        drho, dth = _line_error(L[j, 0], L[j, 1], Ld[j, 0], Ld[j, 1])
+        drho, dth = _line_error(L[j, 0], L[j, 1], Ld[j, 0], Ld[j, 1], undirected, mu)
         e_angle = max(e_angle, abs(dth))
         e_rho = max(e_rho, abs(drho))
         r0, r1 = _lw_row(L[j, 0], L[j, 1])  # row of L_lw (eq. 19): [r0, r1, -1]
@@ -69,6 +71,25 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
         out[P_STATUS] = STATUS_ILL
         return
     out[P_COND] = cond
+    if prm[K_PER_AXIS] != 0.0:  # clip the rotation before the compensation is computed from it
+        mr = prm[K_MAX_R]
+        w0, w1, w2 = min(mr, max(-mr, w0)), min(mr, max(-mr, w1)), min(mr, max(-mr, w2))
+    # the point goal: R(mu) x* (derotated_point_error); mu = 0 without de-rotation
+    if undirected:
+        mu = 0.0
+        if prm[K_DEROTATE] != 0.0:  # the mean of the undirected errors
+            ss = 0.0
+            cc = 0.0
+            for j in range(m):
+                dth = _line_error(L[j, 0], L[j, 1], Ld[j, 0], Ld[j, 1], True, 0.0)[1]
+                ss += math.sin(dth)
+                cc += math.cos(dth)
+            if math.sqrt(ss * ss + cc * cc) > 1e-12 * m:
+                mu = math.atan2(ss, cc)
+    elif prm[K_DEROTATE] == 0.0:
+        mu = 0.0
+    cmu = math.cos(mu)
+    smu = math.sin(mu)
 
     # -- compensation, eqs. (23)-(25): v_caw = -L_xv^+ L_xw w; and the position Gram (28)
     g00 = g02 = g12 = g22 = 0.0  # L_xv^T L_xv: g11 = g00, g01 = 0
@@ -79,9 +100,9 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
         x = P[i, 0]
         y = P[i, 1]
         iz = 1.0 / Zp[i]
-        ex = x - Pd[i, 0]
-        ey = y - Pd[i, 1]
-        e_point = max(e_point, abs(ex), abs(ey))
+        e_point = max(e_point, abs(x - Pd[i, 0]), abs(y - Pd[i, 1]))
+        ex = x - (cmu * Pd[i, 0] - smu * Pd[i, 1])
+        ey = y - (smu * Pd[i, 0] + cmu * Pd[i, 1])
         ux, uy = _point_rotation_rates(x, y, w0, w1, w2)  # L_xw w (eq. 23)
         t0, t1, t2 = _xv_transpose(x, y, iz, ux, uy)
         bw0 += t0
@@ -182,7 +203,7 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
         for i in range(6):
             out[P_TWIST + i] = 0.0
         return
-    out[P_SCALE] = _limit(out[P_TWIST : P_TWIST + 6], prm[K_MAX_T], prm[K_MAX_R])
+    out[P_SCALE] = _limit(out[P_TWIST : P_TWIST + 6], prm[K_MAX_T], prm[K_MAX_R], prm[K_PER_AXIS] != 0.0)
 
 
 @_jit
@@ -195,7 +216,7 @@ def proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
 
 
 @_jit
-def ibvs_step(P, Pd, Zp, gains, max_t, max_r, t_point, max_cond, out):
+def ibvs_step(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond, out):
     """Classical IBVS ``-diag(gains) L_x^+ (s - s*)`` (eq. 1 stacked) through the 6x6 Gram
     matrix, into ``out`` (``I_*`` layout). Same mathematics as :class:`ClassicalIBVS`."""
     n = P.shape[0]
@@ -245,11 +266,11 @@ def ibvs_step(P, Pd, Zp, gains, max_t, max_r, t_point, max_cond, out):
         for i in range(6):
             out[I_TWIST + i] = 0.0
         return
-    out[I_SCALE] = _limit(out[I_TWIST : I_TWIST + 6], max_t, max_r)
+    out[I_SCALE] = _limit(out[I_TWIST : I_TWIST + 6], max_t, max_r, per_axis)
 
 
 @_jit
-def ibvs_step_batch(P, Pd, Zp, gains, max_t, max_r, t_point, max_cond, out):
+def ibvs_step_batch(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond, out):
     """:func:`ibvs_step` for scenes ``s = 0..N-1`` (``P``, ``Pd (N, n, 2)``, ``Zp (N, n)``)."""
     for s in range(P.shape[0]):
-        ibvs_step(P[s], Pd[s], Zp[s], gains, max_t, max_r, t_point, max_cond, out[s])
+        ibvs_step(P[s], Pd[s], Zp[s], gains, max_t, max_r, per_axis, t_point, max_cond, out[s])

@@ -78,7 +78,7 @@ PROPOSED = Layout(twist=6, w=3, v_caw=3, v_cap=3, s_w=1, gain=1, n_caw=1, scale=
 IBVS = Layout(twist=6, scale=1, converged=1, e_point=1, cond=1, status=1)
 #: the proposed kernel's parameters (``PartiallyDecoupledIBVS.kernel_params``)
 PROPOSED_PARAMS = Layout(gain_w=1, gain_v=1, monitor=1, sign=1, max_t=1, max_r=1,
-                         t_angle=1, t_point=1, t_area=1, max_cond=1)
+                         t_angle=1, t_point=1, t_area=1, max_cond=1, undirected=1, derotate=1, per_axis=1)
 
 # integer slots for the compiled code (numba freezes module-level ints as constants)
 P_TWIST, P_W, P_VCAW, P_VCAP, P_SW, P_GAIN, P_NCAW, P_SCALE, P_CONV = (PROPOSED.index(f) for f in ("twist", "w", "v_caw", "v_cap", "s_w", "gain", "n_caw", "scale", "converged"))
@@ -88,3 +88,4 @@ I_TWIST, I_SCALE, I_CONV, I_EPOINT, I_COND, I_STATUS = (IBVS.index(f) for f in (
 I_OUT = IBVS.size
 K_GAIN_W, K_GAIN_V, K_MONITOR, K_SIGN, K_MAX_T, K_MAX_R, K_T_ANGLE, K_T_POINT, K_T_AREA, K_MAX_COND = (
     PROPOSED_PARAMS.index(f) for f in ("gain_w", "gain_v", "monitor", "sign", "max_t", "max_r", "t_angle", "t_point", "t_area", "max_cond"))
+K_UNDIRECTED, K_DEROTATE, K_PER_AXIS = (PROPOSED_PARAMS.index(f) for f in ("undirected", "derotate", "per_axis"))

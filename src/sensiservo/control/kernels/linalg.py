@@ -161,11 +161,21 @@ def _wrap(a):
 
 
 @_jit
-def _limit(twist, max_t, max_r):
-    """``limits.limit_step`` in place: one scale for the whole step; returns the scale."""
+def _limit(twist, max_t, max_r, per_axis):
+    """``limits.limit_step`` in place; returns the scale. ``per_axis``: each axis clipped to
+    its limit (the returned value is the smallest clipped/requested ratio); else one scale
+    for the whole step."""
+    scale = 1.0
+    if per_axis:
+        for i in range(6):
+            cap = max_t if i < 3 else max_r
+            a = abs(twist[i])
+            if a > cap:
+                scale = min(scale, cap / a)
+                twist[i] = cap if twist[i] > 0.0 else -cap
+        return scale
     t = max(abs(twist[0]), abs(twist[1]), abs(twist[2]))
     r = max(abs(twist[3]), abs(twist[4]), abs(twist[5]))
-    scale = 1.0
     if t > 0.0 and max_t / t < scale:
         scale = max_t / t
     if r > 0.0 and max_r / r < scale:

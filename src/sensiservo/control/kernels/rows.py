@@ -49,13 +49,32 @@ def _lw_row(rho, theta):
 
 
 @_jit
-def _line_error(rho, theta, rho_d, theta_d):
-    """``(drho, dtheta)`` of a line against its desired value compared as undirected lines.
-    NumPy twin: ``features.line_difference``."""
+def _line_error(rho, theta, rho_d, theta_d, undirected, mu):
+    """``(drho, dtheta)`` of a line against its desired value. ``undirected``: compared as
+    image lines, modulo pi (NumPy twin: ``features.line_difference``); else directed lines,
+    the angle error taken nearest ``mu``, the circular mean of all the lines' wrapped errors
+    (NumPy twin: ``features.directed_line_difference``; :func:`_angle_mean` gives ``mu``)."""
     dth = _wrap(theta - theta_d)
-    if abs(dth) > 0.5 * math.pi:
-        return rho + rho_d, _wrap(dth - math.pi)
-    return rho - rho_d, dth
+    if undirected:
+        if abs(dth) > 0.5 * math.pi:
+            return rho + rho_d, _wrap(dth - math.pi)
+        return rho - rho_d, dth
+    return rho - rho_d, mu + _wrap(dth - mu)
+
+
+@_jit
+def _angle_mean(L, Ld):
+    """Circular mean of the wrapped directed angle errors of lines ``L`` against ``Ld``
+    (``(m, 2)`` each). NumPy twin: ``features.circular_mean``."""
+    ss = 0.0
+    cc = 0.0
+    for j in range(L.shape[0]):
+        dth = _wrap(L[j, 1] - Ld[j, 1])
+        ss += math.sin(dth)
+        cc += math.cos(dth)
+    if math.sqrt(ss * ss + cc * cc) > 1e-12 * L.shape[0]:
+        return math.atan2(ss, cc)
+    return 0.0
 
 
 @_jit
