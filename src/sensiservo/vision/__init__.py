@@ -1,4 +1,11 @@
-"""Vision: the camera model (and, later, feature extraction from images)."""
+"""Vision: the camera model and the visual sensing on images (docs/vision.md).
+
+``camera`` (pinhole + Brown distortion), and the extraction pipeline by stage: ``detect``
+(candidate quadrilaterals), ``refine`` (sub-pixel edges, lines, corners), ``identity``
+(which quadrilateral is the target, corner labels A-D), ``tracking`` (the local search of
+the closed loop), composed by ``extract`` (``extract``, ``track``, ``Extraction``,
+``ExtractParams``); ``overlay`` draws a result.
+"""
 
 from .camera import Camera
 

@@ -1,0 +1,300 @@
+"""Detection: approximate corners of the dark quadrilaterals in a grey image (candidates for
+the target), before any sub-pixel work (docs/vision.md, steps 1-2).
+
+1. **edges**: Gaussian pre-blur, Canny (thresholds from the estimated sensor noise), and the
+   probabilistic Hough transform (``cv2.HoughLinesP``);
+2. **candidates**: (a) Hough segments are undistorted (``camera.normalize`` of their end
+   points, so that the curved edges of a distorted image become straight), merged into lines
+   by orientation and position, and every 4 lines that pair into a convex quadrilateral are
+   scored by how much of each side the segments cover; (b) the dark regions of the image at a
+   few grey thresholds whose convex hull is a quadrilateral. Dark regions that touch the image
+   border are returned apart, as *cut regions* (a target partly out of view?).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+from .gray import noise_sigma
+from .quad import clockwise, is_convex_cw, poly_area
+
+__all__ = ["DetectParams", "Candidate", "CutRegion", "Detection", "detect"]
+
+
+@dataclass(frozen=True)
+class DetectParams:
+    """Tuning of :func:`detect` (pixels refer to the input image)."""
+
+    # edge detection
+    pre_blur_px: float = 1.0  # Gaussian sigma before Canny and thresholding
+    canny_low: float | None = None  # None: automatic (from the estimated noise)
+    canny_high: float | None = None
+    canny_min_high: float = 40.0  # floor of the automatic high threshold (Sobel units)
+    # Hough (cv2.HoughLinesP)
+    hough_threshold: int = 40
+    hough_min_length_px: float = 40.0
+    hough_max_gap_px: float = 6.0
+    max_line_groups: int = 16
+    group_angle_deg: float = 2.0
+    group_dist_px: float = 3.0
+    # candidates
+    min_area_frac: float = 0.003  # of the image area
+    max_area_frac: float = 0.9
+    min_side_px: float = 25.0
+    min_corner_angle_deg: float = 25.0
+    max_candidates: int = 8  # Hough quadrilaterals kept: 4 x this, best covered first
+    min_contrast_gray: float = 20.0  # a grey range (1-99 %) below this has no dark regions
+
+
+@dataclass
+class Candidate:
+    """Approximate corners of a quadrilateral (distorted pixels, clockwise in the image)."""
+
+    corners_px: np.ndarray  # (4, 2)
+    source: str  # "hough", "contour" (a dark region), "track" (a prediction)
+    score: float = 0.0  # Hough: least side coverage; contour: region area / hull area
+
+
+@dataclass
+class CutRegion:
+    """A dark region touching the image border (a quadrilateral cut off by the border?)."""
+
+    area_px: float
+    mean_gray: float
+
+
+@dataclass
+class Detection:
+    candidates: list[Candidate]  # duplicates removed; Hough ones first
+    cut_regions: list[CutRegion]
+    diagnostics: dict  # noise_gray, canny, n_segments, n_line_groups, n_candidates, n_partial_regions
+
+
+def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
+    """Candidate quadrilaterals of the grey uint8 image ``gray`` (the size of ``camera``)."""
+    h, w = gray.shape
+    blurred = cv2.GaussianBlur(gray, (0, 0), p.pre_blur_px) if p.pre_blur_px > 0 else gray
+    noise = noise_sigma(gray)
+    high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, 8.0 * noise)
+    low = p.canny_low if p.canny_low is not None else 0.5 * high
+    edges = cv2.Canny(blurred, low, high, L2gradient=True)
+    segs = cv2.HoughLinesP(edges, 1, np.pi / 360, p.hough_threshold, None, p.hough_min_length_px, p.hough_max_gap_px)
+    segs = np.zeros((0, 4)) if segs is None else np.asarray(segs, dtype=float).reshape(-1, 4)
+
+    min_area = p.min_area_frac * w * h
+    groups = _group_segments(segs, camera, p)
+    hough = _hough_candidates(groups, camera, p, min_area)
+    contour, cut = _contour_candidates(blurred, p, min_area)
+    cands = _dedupe(hough + contour)
+    diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs))
+    diag.update(n_line_groups=len(groups), n_candidates=len(cands), n_partial_regions=len(cut))
+    return Detection(cands, cut, diag)
+
+
+def _dedupe(cands: list[Candidate], tol_px: float = 4.0) -> list[Candidate]:
+    """The first of every set of candidates whose corners agree within ``tol_px`` (any cyclic order)."""
+    out: list[Candidate] = []
+    for c in cands:
+        dup = False
+        for o in out:
+            d = min(np.max(np.linalg.norm(np.roll(c.corners_px, -k, axis=0) - o.corners_px, axis=1)) for k in range(4))
+            if d < tol_px:
+                dup = True
+                break
+        if not dup:
+            out.append(c)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# candidates from Hough segments
+# ---------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Group:
+    n: np.ndarray  # unit normal (normalized plane)
+    c: float  # n . p = c
+    pts: list  # end points (normalized), pairs
+    wts: list  # segment lengths (px)
+    length: float = 0.0
+
+    def refit(self) -> None:
+        P = np.asarray(self.pts).reshape(-1, 2)
+        wt = np.repeat(np.asarray(self.wts), 2)
+        m = (P * wt[:, None]).sum(axis=0) / wt.sum()
+        Q = (P - m) * np.sqrt(wt)[:, None]
+        _, _, vt = np.linalg.svd(Q, full_matrices=False)
+        n = vt[-1]
+        if n @ self.n < 0:
+            n = -n
+        self.n, self.c = n, float(n @ m)
+
+
+def _group_segments(segs: np.ndarray, camera: Camera, p: DetectParams) -> list[_Group]:
+    """Merge Hough segments (px) into straight lines on the normalized plane."""
+    if len(segs) == 0:
+        return []
+    lengths = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+    ends = camera.normalize(segs.reshape(-1, 2)).reshape(-1, 2, 2)
+    f = 0.5 * (camera.fx + camera.fy)
+    tol = p.group_dist_px / f
+    cos_tol = np.cos(np.radians(p.group_angle_deg))
+    groups: list[_Group] = []
+    for i in np.argsort(-lengths):
+        a, b = ends[i]
+        d = b - a
+        nd = np.linalg.norm(d)
+        if nd == 0:
+            continue
+        d = d / nd
+        for g in groups:
+            if abs(d @ np.array([-g.n[1], g.n[0]])) >= cos_tol and abs(a @ g.n - g.c) < tol and abs(b @ g.n - g.c) < tol:
+                g.pts.append((a, b))
+                g.wts.append(lengths[i])
+                g.length += lengths[i]
+                g.refit()
+                break
+        else:
+            n = np.array([d[1], -d[0]])
+            groups.append(_Group(n, float(n @ a), [(a, b)], [lengths[i]], float(lengths[i])))
+    groups.sort(key=lambda g: -g.length)
+    return groups[: p.max_line_groups]
+
+
+def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min_area: float) -> list[Candidate]:
+    """Quadrilaterals from 4 line groups (2 pairs of 'opposite' lines), scored by segment coverage."""
+    K = len(groups)
+    if K < 4:
+        return []
+    N = np.array([g.n for g in groups])
+    C = np.array([g.c for g in groups])
+    D = np.column_stack([-N[:, 1], N[:, 0]])  # line directions
+    # pairwise intersections X[g, h] and the parameter of X along g
+    det = N[:, None, 0] * N[None, :, 1] - N[:, None, 1] * N[None, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        X = np.stack(
+            [(C[:, None] * N[None, :, 1] - C[None, :] * N[:, None, 1]) / det, (N[:, None, 0] * C[None, :] - N[None, :, 0] * C[:, None]) / det],
+            axis=-1,
+        )
+    T = np.einsum("ghk,gk->gh", X, D)  # position of X[g, h] along g
+    # coverage: cumulative covered length of each group's segments along its line
+    cov_at = np.zeros((K, K))
+    for g, grp in enumerate(groups):
+        iv = np.array([sorted((a @ D[g], b @ D[g])) for a, b in grp.pts])
+        iv = iv[np.argsort(iv[:, 0])]
+        merged = []
+        for lo, hi in iv:
+            if merged and lo <= merged[-1][1]:
+                merged[-1][1] = max(merged[-1][1], hi)
+            else:
+                merged.append([lo, hi])
+        m = np.array(merged)
+        bp = m.reshape(-1)  # breakpoints lo0 hi0 lo1 hi1 ...
+        cum = np.concatenate([[0.0], np.cumsum(m[:, 1] - m[:, 0])])
+        vals = np.empty(len(bp))
+        vals[0::2] = cum[:-1]
+        vals[1::2] = cum[1:]
+        t = T[g]
+        ok = np.isfinite(t)
+        cov_at[g, ok] = np.interp(t[ok], bp, vals)
+    ang = np.degrees(np.arccos(np.clip(np.abs(N @ N.T), 0, 1)))  # angle between lines, 0-90
+
+    combos = np.array(list(itertools.combinations(range(K), 4)))
+    quads = np.concatenate([combos[:, [0, 1, 2, 3]], combos[:, [0, 2, 1, 3]], combos[:, [0, 3, 1, 2]]])
+    a1, a2, b1, b2 = quads.T
+    ok = (ang[a1, a2] < 45) & (ang[b1, b2] < 45)
+    for u in (a1, a2):
+        for v in (b1, b2):
+            ok &= ang[u, v] > 30
+    quads = quads[ok]
+    if len(quads) == 0:
+        return []
+    a1, a2, b1, b2 = quads.T
+    # corners in order around: a1 from (a1 x b1) to (a1 x b2), b2 to (a2 x b2), a2 to (a2 x b1), b1 back
+    P = np.stack([X[a1, b1], X[a1, b2], X[a2, b2], X[a2, b1]], axis=1)  # (Q, 4, 2)
+    finite = np.all(np.isfinite(P), axis=(1, 2))
+    P, quads = P[finite], quads[finite]
+    a1, a2, b1, b2 = quads.T
+    sides = [(a1, b1, b2), (b2, a1, a2), (a2, b2, b1), (b1, a2, a1)]
+    cover = np.empty((len(quads), 4))
+    for k, (g, h1, h2) in enumerate(sides):
+        L = np.abs(T[g, h1] - T[g, h2])
+        cover[:, k] = np.abs(cov_at[g, h1] - cov_at[g, h2]) / np.maximum(L, 1e-12)
+    keep = np.min(cover, axis=1) >= 0.5
+    P, cover = P[keep], cover[keep]
+    out: list[Candidate] = []
+    for k in np.argsort(-np.min(cover, axis=1))[: 4 * p.max_candidates]:
+        xy = P[k]
+        if np.any(np.abs(xy) > 1.5):  # far outside any sane field of view
+            continue
+        uv = clockwise(camera.project(xy))
+        area = poly_area(uv)
+        if not (min_area <= area <= p.max_area_frac * camera.width * camera.height):
+            continue
+        if np.min(np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1)) < p.min_side_px:
+            continue
+        if not is_convex_cw(uv, p.min_corner_angle_deg):
+            continue
+        out.append(Candidate(uv, "hough", float(np.min(cover[k]))))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# candidates from dark regions
+# ---------------------------------------------------------------------------------------------
+
+
+def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
+    """Quadrilaterals from dark regions at a few thresholds (half resolution); also the dark
+    regions that look like a quadrilateral cut by the image border (cut regions)."""
+    small = cv2.resize(blurred, (blurred.shape[1] // 2, blurred.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    hs, ws = small.shape
+    lo, hi = np.percentile(small[::2, ::2], [1, 99])
+    if hi - lo < p.min_contrast_gray:
+        return [], []
+    otsu, _ = cv2.threshold(small, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    levels = sorted({int(otsu), int(lo + 0.3 * (hi - lo)), int(lo + 0.5 * (hi - lo))})
+    cands: list[Candidate] = []
+    cut: list[CutRegion] = []
+    kernel = np.ones((3, 3), np.uint8)
+    for t in levels:
+        mask = (small < t).astype(np.uint8) * 255
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+        contours, _ = cv2.findContours(mask, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
+        for cnt in contours:
+            area = cv2.contourArea(cnt) * 4
+            if area < min_area:
+                continue
+            hull = cv2.convexHull(cnt)
+            hull_area = cv2.contourArea(hull) * 4
+            if hull_area <= 0 or area / hull_area < 0.8:
+                continue
+            pts = cnt.reshape(-1, 2)
+            touches = pts[:, 0].min() <= 1 or pts[:, 1].min() <= 1 or pts[:, 0].max() >= ws - 2 or pts[:, 1].max() >= hs - 2
+            peri = cv2.arcLength(hull, True)
+            approx = None
+            for eps in (0.01, 0.02, 0.035, 0.05):
+                a = cv2.approxPolyDP(hull, eps * peri, True).reshape(-1, 2)
+                if len(a) <= 4:
+                    approx = a
+                    break
+            if touches:
+                a = cv2.approxPolyDP(hull, 0.02 * peri, True)
+                if len(a) <= 6 and area / hull_area > 0.9:
+                    m = np.zeros_like(mask)
+                    cv2.drawContours(m, [cnt], -1, 255, -1)
+                    cut.append(CutRegion(area, float(cv2.mean(small, m)[0])))
+                continue
+            if approx is None or len(approx) != 4:
+                continue
+            uv = clockwise(approx.astype(float) * 2 + 0.5)  # half-res pixel i covers 2i, 2i + 1
+            if area > p.max_area_frac * 4 * hs * ws or not is_convex_cw(uv, p.min_corner_angle_deg):
+                continue
+            cands.append(Candidate(uv, "contour", area / hull_area))
+    return cands, cut

@@ -1,0 +1,39 @@
+"""The input image as grey levels: conversion of grey / BGR / BGRA uint8 arrays, and the
+sensor-noise level that sets the edge detector's thresholds.
+
+>>> import numpy as np
+>>> to_gray(np.full((2, 3, 3), 200, np.uint8)).shape
+(2, 3)
+>>> noise_sigma(np.full((8, 8), 100, np.uint8))
+0.0
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["to_gray", "noise_sigma"]
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """A contiguous grey ``(H, W)`` uint8 copy or view of a grey, BGR or BGRA uint8 image."""
+    a = np.asarray(image)
+    if a.dtype != np.uint8:
+        raise ValueError(f"extract: expected a uint8 image, got dtype {a.dtype}")
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[..., 0]
+    if a.ndim == 2:
+        return np.ascontiguousarray(a)
+    if a.ndim == 3 and a.shape[2] == 3:
+        return cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_BGR2GRAY)
+    if a.ndim == 3 and a.shape[2] == 4:
+        return cv2.cvtColor(np.ascontiguousarray(a), cv2.COLOR_BGRA2GRAY)
+    raise ValueError(f"extract: expected a grey (H, W) or BGR (H, W, 3) image, got shape {a.shape}")
+
+
+def noise_sigma(gray: np.ndarray) -> float:
+    """Robust sensor-noise estimate (grey levels) from horizontal pixel differences: the
+    median absolute difference ignores the few differences that straddle an edge."""
+    d = np.abs(np.diff(gray[::4].astype(np.int16), axis=1))
+    return float(1.4826 * np.median(d) / np.sqrt(2.0))

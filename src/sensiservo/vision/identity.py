@@ -1,0 +1,108 @@
+"""Identity: which of the verified quadrilaterals is the target, is all of it in view, and
+which of its corners is ``A`` (docs/vision.md, step 4).
+
+- the target is the largest accepted quadrilateral, or, with the previous frame's features,
+  the nearest one (within ``max_jump_frac`` of the previous diagonal); an optional shape
+  prior (``aspect_ratio``) rejects quadrilaterals of the wrong proportions;
+- it must lie ``border_margin_px`` inside the image, and (without previous features) no dark
+  region cut by the image border may be larger and about as dark: that is probably the
+  target partly out of view, and the quadrilateral found something else;
+- its corners are clockwise in the image, ``A`` the corner towards the top-left, or, with the
+  previous features, the cyclic order that best matches them; line ``j`` runs through corners
+  ``j`` and ``j + 1`` (``FeatureSet.from_corners``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..features import FeatureSet
+from .camera import Camera
+from .detect import CutRegion
+from .quad import aspect, poly_area
+
+__all__ = ["IdentityParams", "aspect_mismatch", "rank", "cut_off_target", "label_shift"]
+
+
+@dataclass(frozen=True)
+class IdentityParams:
+    """Tuning of the choice of the target and of its corner labels."""
+
+    border_margin_px: float = 5.0  # a corner this close to the image border: partly out of view
+    max_jump_frac: float = 0.25  # with ``previous``: max mean corner shift / previous diagonal
+    # Without ``previous``: a dark region cut by the image border, larger than the best
+    # candidate and at most this fraction of the candidate's contrast brighter than its
+    # inside, is probably the target partly out of view: found=False rather than a wrong
+    # identity (None: no such check)
+    partial_dark_frac: float | None = 0.25
+    # Optional shape prior: the target's width / height (e.g. 0.3275 / 0.2). A candidate whose
+    # mean opposite-side length ratio on the normalized plane differs by more than
+    # ``aspect_tolerance`` (relative) is rejected -- e.g. a dark square sticker when the target
+    # itself is out of view. None: any dark quadrilateral.
+    aspect_ratio: float | None = None
+    aspect_tolerance: float = 0.2
+
+
+def aspect_mismatch(corners_xy: np.ndarray, p: IdentityParams) -> str | None:
+    """Why the quadrilateral (normalized plane) fails the shape prior; None if it passes or
+    there is none.
+
+    >>> sq = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]])
+    >>> aspect_mismatch(sq, IdentityParams(aspect_ratio=0.3275 / 0.2))
+    'aspect ratio 1.00, expected 1.64'
+    """
+    if p.aspect_ratio is None:
+        return None
+    a = aspect(corners_xy)
+    want = max(p.aspect_ratio, 1 / p.aspect_ratio)
+    return f"aspect ratio {a:.2f}, expected {want:.2f}" if abs(a / want - 1) > p.aspect_tolerance else None
+
+
+def rank(corners_xy: list[np.ndarray], camera: Camera, previous: FeatureSet | None, p: IdentityParams) -> list[int]:
+    """Indices of the quadrilaterals (normalized corners), best first: the largest in the image,
+    or with ``previous`` the nearest to its points, those farther than ``max_jump_frac`` of
+    its diagonal left out."""
+    if not corners_xy:
+        return []
+    if previous is None:
+        areas = [poly_area(camera.project(xy)) for xy in corners_xy]
+        return list(np.argsort(areas)[::-1])
+    prev = previous.points
+    diag = max(np.linalg.norm(prev[0] - prev[2]), np.linalg.norm(prev[1] - prev[3]))
+    dist = np.asarray([min(np.mean(np.linalg.norm(np.roll(xy, -k, axis=0) - prev, axis=1)) for k in range(4)) for xy in corners_xy])
+    return [int(i) for i in np.argsort(dist) if dist[i] <= p.max_jump_frac * diag]
+
+
+def cut_off_target(area_px: float, inside_gray: float, outside_gray: float, cut_regions: list[CutRegion], p: IdentityParams) -> str | None:
+    """Why the quadrilateral of ``area_px`` (grey ``inside_gray`` inside its edges,
+    ``outside_gray`` outside) is probably not the target: a dark region cut by the image
+    border is larger and about as dark. None if there is none (or the rule is off)."""
+    if p.partial_dark_frac is None:
+        return None
+    level = inside_gray + p.partial_dark_frac * (outside_gray - inside_gray)
+    bigger = [q for q in cut_regions if q.area_px > area_px and q.mean_gray <= level]
+    if not bigger:
+        return None
+    return (
+        f"a dark region larger than the best quadrilateral ({bigger[0].area_px:.0f} > "
+        f"{area_px:.0f} px^2, grey {bigger[0].mean_gray:.0f} <= {level:.0f}) touches the image border"
+    )
+
+
+def label_shift(corners_px: np.ndarray, xy: np.ndarray, previous: FeatureSet | None) -> int:
+    """Cyclic shift that makes corner 0 the point A (corners clockwise in the image): the
+    corner whose direction from the centre is nearest the top-left, or with ``previous`` the
+    order nearest its points.
+
+    >>> uv = np.array([[10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]])  # clockwise, A last
+    >>> label_shift(uv, uv, None)
+    3
+    """
+    if previous is not None:
+        d = [np.sum((np.roll(xy, -k, axis=0) - previous.points) ** 2) for k in range(4)]
+        return int(np.argmin(d))
+    v = corners_px - corners_px.mean(axis=0)
+    v = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return int(np.argmax(v @ np.array([-1.0, -1.0]) / np.sqrt(2)))

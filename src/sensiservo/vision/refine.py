@@ -1,0 +1,255 @@
+"""Sub-pixel edge refinement: from approximate corners of a dark quadrilateral to its 4 edge
+lines and corners on the normalized plane, with the evidence that it is one (docs/vision.md).
+
+Along every side, away from the corners, intensity profiles are sampled on the side's normals
+*in the distorted image*; on each profile the edge is the centroid of the intensity derivative
+(dark inside, bright outside), unbiased for any symmetric blur. The edge points are
+undistorted with ``camera.normalize`` and a straight line is fitted on the normalized plane
+(RANSAC start, then Tukey-weighted total least squares); the corners are the intersections of
+adjacent lines. Edge support, contrast and the fit residual decide whether it is accepted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+from .quad import clockwise, is_convex_cw, poly_area
+
+__all__ = ["RefineParams", "Refined", "refine", "intersections"]
+
+
+@dataclass(frozen=True)
+class RefineParams:
+    """Tuning of :func:`refine` (pixels refer to the input image)."""
+
+    profile_halfwidth_px: float = 8.0  # profile length each side of the current edge
+    centroid_halfwidth_px: float = 4.0  # window of the derivative centroid around its peak
+    corner_margin_px: float = 12.0  # no profiles this close to a corner (the other edge)...
+    corner_margin_frac: float = 0.05  # ... or this fraction of the side, whichever is larger
+    sample_step_px: float = 1.0  # profile spacing along a side
+    refine_iterations: int = 2  # passes, each resampling around the new lines
+    min_side_px: float = 25.0
+    min_corner_angle_deg: float = 25.0
+    # acceptance
+    min_support: float = 0.6  # share of a side's profiles that show the edge and fit the line
+    min_contrast_gray: float = 20.0
+    max_rms_px: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.centroid_halfwidth_px <= 0 or self.profile_halfwidth_px < self.centroid_halfwidth_px + 1:
+            raise ValueError("RefineParams: need 0 < centroid_halfwidth_px <= profile_halfwidth_px - 1")
+        if not (0 < self.min_support <= 1):
+            raise ValueError("RefineParams.min_support must lie in (0, 1]")
+        if self.sample_step_px <= 0 or self.refine_iterations < 1:
+            raise ValueError("RefineParams: sample_step_px must be > 0 and refine_iterations >= 1")
+
+
+@dataclass
+class Refined:
+    """The result of :func:`refine`: ``ok`` False with ``why`` when the edges failed; the
+    per-edge numbers are those of the last pass that ran."""
+
+    ok: bool
+    why: str
+    corners_xy: np.ndarray | None = None  # (4, 2) normalized plane, corner j = start of side j
+    normals: np.ndarray | None = None  # (4, 2) outward unit normals (normalized plane)
+    offsets: np.ndarray | None = None  # (4,)  n . p = c
+    support: np.ndarray | None = None
+    contrast: np.ndarray | None = None
+    rms_px: np.ndarray | None = None
+    n_points: np.ndarray | None = None
+    inside_gray: float = np.nan  # median grey level just inside / outside the edges
+    outside_gray: float = np.nan
+
+
+def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: RefineParams, ransac: bool = True) -> Refined:
+    """Fit the 4 edge lines of ``gray_f`` (float32 grey image) from sub-pixel edge points,
+    starting from approximate corners ``corners_px`` (distorted pixels, clockwise).
+
+    ``ransac``: start the first pass from a RANSAC line (the corners may be a few px off);
+    False when they are already within a pixel (the tracking pass)."""
+    f = 0.5 * (camera.fx + camera.fy)
+    xy = camera.normalize(corners_px)
+    centre = xy.mean(axis=0)
+    normals = np.empty((4, 2))
+    offsets = np.empty(4)
+    for j in range(4):
+        a, b = xy[j], xy[(j + 1) % 4]
+        d = (b - a) / np.linalg.norm(b - a)
+        n = np.array([d[1], -d[0]])
+        if n @ (centre - a) > 0:  # outward
+            n = -n
+        normals[j], offsets[j] = n, n @ a
+    W, R = p.profile_halfwidth_px, p.centroid_halfwidth_px
+    support = np.zeros(4)
+    contrast = np.zeros(4)
+    rms = np.zeros(4)
+    npts = np.zeros(4, dtype=int)
+    lv_in, lv_out = np.zeros(4), np.zeros(4)
+    for it in range(p.refine_iterations):
+        corners = intersections(normals, offsets)
+        if corners is None:
+            return Refined(False, "parallel edges")
+        uv_c = camera.project(corners)
+        if not is_convex_cw(clockwise(uv_c), p.min_corner_angle_deg * 0.5):
+            return Refined(False, "not a convex quadrilateral")
+        new_n, new_c = normals.copy(), offsets.copy()
+        for j in range(4):
+            a, b = corners[j], corners[(j + 1) % 4]
+            L = float(np.linalg.norm(uv_c[(j + 1) % 4] - uv_c[j]))
+            if L < p.min_side_px:
+                return Refined(False, "side too short")
+            m = max(p.corner_margin_px, p.corner_margin_frac * L)
+            ns = int((L - 2 * m) / p.sample_step_px)
+            if ns < 8:
+                return Refined(False, "side too short")
+            s = (m + p.sample_step_px * (np.arange(ns) + 0.5)) / L
+            s = s[s < 1 - m / L]
+            pts = a + s[:, None] * (b - a)
+            both = camera.project(np.concatenate([pts, pts + normals[j] * (1.0 / f)]))  # one OpenCV call
+            uv, nv = both[: len(pts)], both[len(pts) :] - both[: len(pts)]
+            nv /= np.linalg.norm(nv, axis=1, keepdims=True)
+            e, con, valid, lvl = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray)
+            good = valid & (np.abs(e) <= W - R)
+            if good.sum() < max(8, 0.3 * len(s)):
+                return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
+            epts = camera.normalize(uv[good] + e[good, None] * nv[good])
+            fit = _robust_line(epts, normals[j], offsets[j], f, first=(it == 0 and ransac))
+            if fit is None:
+                return Refined(False, f"edge {j}: line fit failed")
+            n1, c1, inl, res_px = fit
+            new_n[j], new_c[j] = n1, c1
+            support[j] = inl.sum() / len(s)
+            contrast[j] = _median(con[good])
+            lv_in[j], lv_out[j] = _median(lvl[0][good]), _median(lvl[1][good])
+            rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
+            npts[j] = int(inl.sum())
+        normals, offsets = new_n, new_c
+    corners = intersections(normals, offsets)
+    if corners is None:
+        return Refined(False, "parallel edges")
+    uv_c = camera.project(corners)
+    r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)))
+    if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
+        r.ok, r.why = False, "not a convex quadrilateral"
+    elif np.any(support < p.min_support):
+        r.ok, r.why = False, f"edge support {np.round(support, 2).tolist()} < {p.min_support}"
+    elif np.any(contrast < p.min_contrast_gray):
+        r.ok, r.why = False, f"edge contrast {np.round(contrast, 1).tolist()} < {p.min_contrast_gray}"
+    elif np.any(rms > p.max_rms_px):
+        r.ok, r.why = False, f"edge residual rms {np.round(rms, 2).tolist()} px > {p.max_rms_px}"
+    return r
+
+
+def intersections(normals: np.ndarray, offsets: np.ndarray) -> np.ndarray | None:
+    """Corner j = line (j-1) x line j, i.e. the start of side j; None if two adjacent lines
+    are parallel.
+
+    >>> intersections(np.array([[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]), np.array([1.0, 2.0, 1.0, 2.0]))
+    array([[-2., -1.],
+           [ 2., -1.],
+           [ 2.,  1.],
+           [-2.,  1.]])
+    """
+    out = np.empty((4, 2))
+    for j in range(4):
+        A = np.array([normals[j - 1], normals[j]])
+        if abs(np.linalg.det(A)) < 1e-9:
+            return None
+        out[j] = np.linalg.solve(A, [offsets[j - 1], offsets[j]])
+    return out
+
+
+def _median(a: np.ndarray) -> float:
+    """Median of a 1-D array via one partition (np.median's generality costs ~10 us a call,
+    and the refinement takes thousands of medians per frame)."""
+    n = a.size
+    if n == 0:
+        return float("nan")
+    k = n // 2
+    p = np.partition(a, k - 1 if n % 2 == 0 else k)
+    return float(p[k]) if n % 2 else float(0.5 * (p[k - 1] + np.min(p[k:])))
+
+
+def _edge_offsets(gray_f, uv, nv, W, R, min_contrast):
+    """Sub-pixel edge position along each normal profile (px from ``uv``, positive outward)."""
+    dt = 0.5
+    t = np.arange(-W, W + dt / 2, dt, dtype=np.float32)
+    uv32, nv32 = uv.astype(np.float32), nv.astype(np.float32)
+    X = uv32[:, None, 0] + t[None, :] * nv32[:, None, 0]
+    Y = uv32[:, None, 1] + t[None, :] * nv32[:, None, 1]
+    h, w = gray_f.shape
+    inside = (X.min(axis=1) >= 0) & (Y.min(axis=1) >= 0) & (X.max(axis=1) <= w - 1) & (Y.max(axis=1) <= h - 1)
+    # float32 throughout: grey levels need no more, and it halves the memory traffic
+    prof = cv2.remap(gray_f, X, Y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    d = np.diff(prof, axis=1) / np.float32(dt)  # derivative at the mid points
+    tm = (0.5 * (t[1:] + t[:-1])).astype(np.float32)
+    k = np.argmax(d, axis=1)
+    e = tm[k]
+    dmax = d[np.arange(len(d)), k]
+    base = np.maximum(d - 0.1 * dmax[:, None], 0.0)
+    for _ in range(4):
+        wgt = base * (np.abs(tm[None, :] - e[:, None]) <= R)
+        s = wgt.sum(axis=1)
+        e = np.where(s > 0, (wgt @ tm) / np.where(s > 0, s, 1), e)
+    e = e.astype(float)
+    lo_side = tm[None, :] < e[:, None] - R
+    hi_side = tm[None, :] > e[:, None] + R
+    pm = 0.5 * (prof[:, 1:] + prof[:, :-1])
+    n_lo, n_hi = lo_side.sum(axis=1), hi_side.sum(axis=1)
+    mean_lo = np.where(n_lo > 0, (pm * lo_side).sum(axis=1) / np.maximum(n_lo, 1), np.nan)
+    mean_hi = np.where(n_hi > 0, (pm * hi_side).sum(axis=1) / np.maximum(n_hi, 1), np.nan)
+    con = mean_hi - mean_lo
+    valid = inside & (n_lo > 0) & (n_hi > 0) & (con >= min_contrast) & (dmax > 0)
+    return e, np.nan_to_num(con), valid, (np.nan_to_num(mean_lo), np.nan_to_num(mean_hi))
+
+
+def _robust_line(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool):
+    """Tukey-weighted total least squares line ``n . p = c`` (n oriented like ``n0``).
+
+    First pass (the line is a candidate's, a few px off): the start is the best of a fixed
+    set of two-point hypotheses (most points within 1 px; RANSAC with a seeded generator).
+    Later passes start from the current line, ignoring points more than 2.5 px from it.
+    Then Tukey iterations with the scale from the median absolute residual."""
+    n, c = n0, c0
+    if first and len(pts) >= 16:
+        g = np.random.default_rng(0)
+        m = len(pts)
+        i = g.integers(0, m // 3, 64)
+        j = g.integers(m - m // 3, m, 64)
+        d = pts[j] - pts[i]
+        nn = np.column_stack([d[:, 1], -d[:, 0]])
+        nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-15)
+        cc = np.sum(nn * pts[i], axis=1)
+        score = (np.abs(pts @ nn.T - cc) * f < 1.0).sum(axis=0)
+        k = int(np.argmax(score))
+        n, c = nn[k] if nn[k] @ n0 >= 0 else -nn[k], cc[k] if nn[k] @ n0 >= 0 else -cc[k]
+    r = (pts @ n - c) * f
+    w = (np.abs(r) < (1.5 if first else 2.5)).astype(float)
+    if w.sum() < 8:
+        return None
+    x, y = pts[:, 0], pts[:, 1]
+    scale = 0.05
+    for _ in range(5):
+        sw = w.sum()
+        mx, my = (w @ x) / sw, (w @ y) / sw
+        dx, dy = x - mx, y - my
+        sxx, syy, sxy = w @ (dx * dx), w @ (dy * dy), w @ (dx * dy)
+        # normal = eigenvector of the smallest eigenvalue of [[sxx, sxy], [sxy, syy]]
+        phi = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # direction of the largest spread
+        n = np.array([-np.sin(phi), np.cos(phi)])
+        if n @ n0 < 0:
+            n = -n
+        c = float(n[0] * mx + n[1] * my)
+        r = (pts @ n - c) * f
+        scale = max(1.4826 * _median(np.abs(r[w > 0])), 0.05)
+        u = r / (4.685 * scale)
+        w = np.where(np.abs(u) < 1, (1 - u**2) ** 2, 0.0)
+        if w.sum() < 8:
+            return None
+    inl = np.abs(r) < max(3 * scale, 0.3)
+    return n, c, inl, r
