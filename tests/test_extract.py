@@ -13,7 +13,15 @@ from sensiservo.features.geometry import line_difference
 from sensiservo.sim import Envelope, RectangleTarget, offset_pose
 from sensiservo.sim.render import RenderSettings, render
 from sensiservo.vision import Camera
-from sensiservo.vision.extract import ExtractParams, Extraction, draw_overlay, extract, to_json_dict
+from sensiservo.vision.extract import (
+    ExtractParams,
+    Extraction,
+    IdentityParams,
+    RefineParams,
+    draw_overlay,
+    extract,
+    to_json_dict,
+)
 
 CAM = Camera.Example()
 TARGET = RectangleTarget()
@@ -245,6 +253,22 @@ def test_draw_overlay_and_bad_inputs():
         extract(img.astype(np.float32), CAM)
     with pytest.raises(ValueError):
         ExtractParams(centroid_halfwidth_px=10, profile_halfwidth_px=8)
+    with pytest.raises(TypeError, match="canny_hi"):
+        ExtractParams(canny_hi=10)
+
+
+def test_params_reach_their_stage():
+    """A parameter given by name or in its stage object changes that stage: no edge of the
+    rendered rectangle (grey 40 on 215) has a contrast of 250 grey levels."""
+    img = render(TARGET, T_DES, CAM, RenderSettings(), np.random.default_rng(12))
+    assert extract(img, CAM).found
+    for p in (ExtractParams(min_contrast_gray=250), ExtractParams(refine=RefineParams(min_contrast_gray=250))):
+        ex = extract(img, CAM, params=p)
+        assert not ex.found and ex.reason.startswith("not_found"), ex.reason
+    # a shape prior that the target (1.64) cannot meet
+    for p in (ExtractParams(aspect_ratio=1.0), ExtractParams(identity=IdentityParams(aspect_ratio=1.0))):
+        ex = extract(img, CAM, params=p)
+        assert not ex.found and "aspect ratio 1.64" in ex.reason, ex.reason
 
 
 def test_camera_from_dict_and_toml(tmp_path):
