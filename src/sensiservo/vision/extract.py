@@ -95,6 +95,9 @@ class ExtractParams:
             raise TypeError(f"ExtractParams: unknown parameter(s) {', '.join(unknown)}")
 
 
+_DEFAULT = ExtractParams()
+
+
 @dataclass
 class Extraction:
     """The result of :func:`extract` or :func:`track`. When ``found`` is False every feature
@@ -117,7 +120,7 @@ def extract(
     """Find the dark rectangle in ``image`` (uint8, grey ``(H, W)`` or BGR/BGRA ``(H, W, 3|4)``,
     the size of ``camera``) and measure its features. See the module docstring."""
     t_start = time.perf_counter()
-    p = params or ExtractParams()
+    p = params or _DEFAULT
     gray = _checked_gray(image, camera, "extract")
     if previous is not None and (previous.n_points != 4):
         raise ValueError("extract: previous must be a 4-corner FeatureSet")
@@ -201,7 +204,7 @@ def track(
     result comes back with ``fallback=True`` and the failure in ``diagnostics["track_failure"]``.
     """
     t_start = time.perf_counter()
-    p = params or ExtractParams()
+    p = params or _DEFAULT
     gray = _checked_gray(image, camera, "track")
     ex = _track(gray, camera, np.asarray(guess_px, dtype=float).reshape(4, 2), previous, p, t_start)
     if ex.found or not fallback:
