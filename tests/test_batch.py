@@ -8,7 +8,9 @@ from sensiservo.control import ClassicalIBVS, HybridVS, PartiallyDecoupledIBVS, 
 from sensiservo.sim import RectangleTarget, offset_pose
 from sensiservo.sim.envelope import Envelope
 from sensiservo.sim.batch import run_batch, se3_exp
-from sensiservo.sim.loop import ExactSensor, IdealMover, run_loop
+from sensiservo.sim.loop import run_loop
+from sensiservo.sim.movers import IdealMover
+from sensiservo.sim.sensors import ExactSensor
 from sensiservo.sim.scenario import paper_desired_pose
 from sensiservo.vision import Camera
 

@@ -9,7 +9,7 @@ from sensiservo.robot import PoseNoise
 from sensiservo.sim import Envelope, RectangleTarget, run_loop
 from sensiservo.sim.arm_mover import ArmMover
 from sensiservo.sim.image_sensor import ImageSensor
-from sensiservo.sim.loop import Observation
+from sensiservo.sim.sensors import Observation
 from sensiservo.sim.render import RenderSettings, render
 from sensiservo.vision import Camera
 from sensiservo.vision.extract import extract

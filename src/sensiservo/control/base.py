@@ -164,7 +164,7 @@ class ServoLaw(ABC):
             res = self._fast_step(current, desired, depth)
             if res is not None:
                 return res
-        return self._reference_step(current, desired, depth)
+        return self.reference_step(current, desired, depth)
 
     def _finish(self, twist: np.ndarray, scale: float, converged: bool, diag: StepDiagnostics) -> StepResult:
         """The result of a step (either engine): the limited twist and the limit's note."""
@@ -175,7 +175,7 @@ class ServoLaw(ABC):
             diag.notes.append(f"step scaled by {scale:.3f} to respect the per-axis limits")
         return StepResult(twist=twist, diagnostics=diag, converged=False)
 
-    def _reference_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:
+    def reference_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:
         """The NumPy step: validate, :meth:`_command`, convergence, limits."""
         self.validate(current, desired, depth)
         err = current.error(desired)

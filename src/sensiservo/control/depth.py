@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from spatialmath import SE3
 
-from ..features import FeatureSet, line_difference
+from ..features import FeatureSet, line_depths, line_difference
+from ..features.space import cross
 from . import kernels
 from .errors import ServoInputError
 
@@ -45,8 +46,6 @@ __all__ = [
     "point_depth_lsq",
     "line_depth_eq31",
     "line_lambda_theta_rate",
-    "ray_line_depth",
-    "line_depths",
 ]
 
 
@@ -167,7 +166,7 @@ class DepthEstimator(ABC):
         old_lt = old.lines_lt if old.lines_lt is not None else np.full(m, np.nan)
         okp, okl = self._accept(zp, okp), self._accept(z0, okl)
         oklt = oklt & np.isfinite(lt)
-        z0, okl, lt, oklt = self._lines_from_points(features, zp, okp, z0, okl, lt, oklt, report)
+        z0, okl, lt, oklt = self.lines_from_points(features, zp, okp, z0, okl, lt, oklt, report)
         report.updated_points, report.updated_lines, report.updated_lt = okp, okl, oklt
         for name, ok in (("point", okp), ("line z0", okl), ("line lambda_theta", oklt)):
             if not ok.all():
@@ -175,7 +174,7 @@ class DepthEstimator(ABC):
         self.estimate = DepthEstimate(np.where(okp, zp, old.points), np.where(okl, z0, old.lines_z0), np.where(oklt, lt, old_lt))
         return self.estimate
 
-    def _lines_from_points(self, features: FeatureSet, zp, okp, z0, okl, lt, oklt, report: DepthReport):
+    def lines_from_points(self, features: FeatureSet, zp, okp, z0, okl, lt, oklt, report: DepthReport):
         """A line that got no estimate of its own this step (e.g. an edge parallel to the
         motion: no parallax in its interpretation planes) but passes through two points that
         did is the 3-D line through those two points: its ``z0`` and ``lambda_theta`` follow
@@ -361,7 +360,7 @@ class TriangulationDepthEstimator(DepthEstimator):
         A = P.sum(axis=0)
         b = np.einsum("vnij,vj->ni", P[1:], self._t[:c])
         X = np.linalg.solve(A, b[..., None])[..., 0]
-        parallax = np.sqrt(np.einsum("vni,vni->vn", c := _cross(d0[None], D[1:]), c)).max(axis=0)
+        parallax = np.sqrt(np.einsum("vni,vni->vn", c := cross(d0[None], D[1:]), c)).max(axis=0)
         return X[:, 2], parallax > self.min_parallax
 
     def _lines(self, cur: FeatureSet):
@@ -372,7 +371,7 @@ class TriangulationDepthEstimator(DepthEstimator):
         d = np.concatenate([np.zeros((1, m)), np.einsum("vmi,vi->vm", Nv, self._t[:c])]).T  # (m, V + 1)
         U, s, Vt = np.linalg.svd(N, full_matrices=False)  # (m, V+1, k), (m, k), (m, k, 3), k = min(V+1, 3)
         # line direction: orthogonal to every normal (with two views, the cross of the two rows)
-        u = Vt[:, 2, :] if Vt.shape[1] == 3 else _cross(Vt[:, 0, :], Vt[:, 1, :])
+        u = Vt[:, 2, :] if Vt.shape[1] == 3 else cross(Vt[:, 0, :], Vt[:, 1, :])
         # point on the line: least squares N X = d restricted to the two well-determined directions
         with np.errstate(divide="ignore", invalid="ignore"):  # coincident planes: caught by `ok` below
             Ub = np.einsum("mvk,mv->mk", U[:, :, :2], d) / s[:, :2]
@@ -380,39 +379,6 @@ class TriangulationDepthEstimator(DepthEstimator):
         z0, lt = line_depths(cur.lines, X, u)
         ok = s[:, 1] > self.min_parallax  # the planes must not all coincide
         return z0, lt, ok
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis of (..., 3) arrays; ~10x cheaper than np.cross for small arrays."""
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
-
-
-def line_depths(lines: np.ndarray, X: np.ndarray, u: np.ndarray, step: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-    """``(z0, lambda_theta)`` of image lines ``(m, 2)`` whose 3-D lines are ``X + t u`` (current frame).
-
-    ``z0``: depth where the line meets the ray of its foot point; ``lambda_theta``: the slope of
-    ``1/Z`` along the image line (``1/Z`` is affine there, so the finite ``step`` is exact).
-    """
-    rho, theta = lines[:, 0], lines[:, 1]
-    m = len(rho)
-    c, s = np.cos(theta), np.sin(theta)
-    rays = np.empty((2 * m, 3))  # the foot point's ray and one `step` further along the image line
-    rays[:m, 0], rays[:m, 1], rays[:m, 2] = rho * c, rho * s, 1.0
-    rays[m:, 0], rays[m:, 1], rays[m:, 2] = rho * c - step * s, rho * s + step * c, 1.0
-    z = ray_line_depth(rays, np.concatenate([X, X]), np.concatenate([u, u]))
-    z0, z1 = z[:m], z[m:]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return z0, (1.0 / z1 - 1.0 / z0) / step
-
-
-def ray_line_depth(ray: np.ndarray, X: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Depth (z) where the ray ``lambda * ray`` meets the 3-D line ``X + t u`` (closest approach)."""
-    mu = _cross(ray, u)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lam = np.einsum("ij,ij->i", _cross(X, u), mu) / np.einsum("ij,ij->i", mu, mu)
-    return lam * ray[:, 2]
 
 
 class ScaledDepthEstimator:

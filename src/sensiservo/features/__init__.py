@@ -31,6 +31,7 @@ from .line import (
     line_neighbour_depths,
 )
 from .point import point_L
+from .space import line_depths, ray_line_depth
 
 __all__ = [
     "FeatureSet",
@@ -54,4 +55,6 @@ __all__ = [
     "foot_point",
     "neighbour_points",
     "point_line_distance",
+    "ray_line_depth",
+    "line_depths",
 ]

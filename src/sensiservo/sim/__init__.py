@@ -1,7 +1,19 @@
-"""The simulated world: the target, exact projection and (later) rendering and the arm."""
+"""The simulated world and the closed loops that run in it.
+
+The world: the target and its exact projection (:mod:`.scene`), rendered images
+(:mod:`.render`), sensors (:mod:`.sensors`; the image sensor :mod:`.image_sensor`), movers
+(:mod:`.movers`; the UP6 arm :mod:`.arm_mover`), initial-pose envelopes (:mod:`.envelope`).
+The loops: one scene (:mod:`.loop`), N scenes at once at feature level (:mod:`.batch`), with
+the prediction gate (:mod:`.gate`), the divergence guard (:mod:`.guard`) and their stop
+reasons (:mod:`.stops`). On top: the paper's experiment (:mod:`.experiment`, from a
+:mod:`.scenario`) and Monte-Carlo campaigns (:mod:`.campaign`).
+"""
 
 from .envelope import Envelope
-from .loop import ExactSensor, IdealMover, LoopResult, MotionRefused, Observation, run_feature_loop, run_loop
+from .guard import Guard
+from .loop import LoopResult, run_feature_loop, run_loop
+from .movers import IdealMover, MotionRefused
 from .scene import PAPER_DESIRED_CORNERS, RectangleTarget, offset_pose
+from .sensors import ExactSensor, Observation
 
-__all__ = ["Envelope", "LoopResult", "run_feature_loop", "run_loop", "ExactSensor", "IdealMover", "MotionRefused", "Observation", "RectangleTarget", "offset_pose", "PAPER_DESIRED_CORNERS"]
+__all__ = ["Envelope", "Guard", "LoopResult", "run_feature_loop", "run_loop", "ExactSensor", "IdealMover", "MotionRefused", "Observation", "RectangleTarget", "offset_pose", "PAPER_DESIRED_CORNERS"]

@@ -1,7 +1,7 @@
 """The UP6 as the loop's mover: camera steps become flange pose commands (eq. 36), IK, limits.
 
 A refused command (:class:`~sensiservo.robot.PoseCommandError`: unreachable, joint limit,
-joint step) stops the run safely as :class:`~sensiservo.sim.loop.MotionRefused`.
+joint step) stops the run safely as :class:`~sensiservo.sim.movers.MotionRefused`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import numpy as np
 from spatialmath import SE3
 
 from ..robot import PaperSetup, PoseCommandArm, PoseCommandError, PoseNoise, execute_camera_step, paper_setup
-from .loop import MotionRefused
+from .movers import MotionRefused
 
 __all__ = ["ArmMover"]
 

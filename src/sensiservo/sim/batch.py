@@ -1,9 +1,9 @@
 """The feature-level closed loop for N scenes at once: the batched engine of campaigns.
 
 :func:`run_batch` runs what :func:`~sensiservo.sim.loop.run_loop` runs with an
-:class:`~sensiservo.sim.loop.ExactSensor`, an :class:`~sensiservo.sim.loop.IdealMover` and a
+:class:`~sensiservo.sim.sensors.ExactSensor`, an :class:`~sensiservo.sim.movers.IdealMover` and a
 :class:`~sensiservo.control.TriangulationDepthEstimator` -- the active step, the servo steps,
-the prediction gate, every stop reason -- for N scenes in arrays of shape ``(N, ...)``, and
+the prediction gate, the divergence guard, every stop reason -- for N scenes in arrays of shape ``(N, ...)``, and
 gives each scene the same result as the single-scene loop (to rounding; tested on whole
 trajectories and on campaign rows). Each scene may have its own initial pose, noise stream
 (its own seeded generator, drawn in the single loop's order), believed intrinsics and
@@ -33,8 +33,12 @@ from ..control.depth import DepthReport
 from ..features import FeatureSet
 from ..features.geometry import area_distances, polygon_lines
 from ..vision import Camera
-from .loop import PAPER_ACTIVE_STEP_MM, border_px, moved_points
+from . import stops
+from .gate import predict_points, rejected
+from .guard import Guard, depth_max, feature_error
+from .loop import PAPER_ACTIVE_STEP_MM
 from .scene import RectangleTarget
+from .sensors import border_px
 
 __all__ = ["BATCH_METHODS", "BatchResult", "run_batch", "se3_exp", "se3_matrices"]
 
@@ -85,7 +89,7 @@ class BatchResult:
 
     converged: np.ndarray  # (N,) bool
     steps: np.ndarray  # (N,) servo steps executed (the active step not counted)
-    reason: list[str]  # (N,) stop reasons, the single loop's wording
+    reason: list[str]  # (N,) stop reasons (sim.stops), the single loop's wording
     poses: np.ndarray  # (N, 4, 4) final true camera poses in the target frame
     min_border_px: np.ndarray  # (N,)
     monitor_steps: np.ndarray  # (N,) steps on which the monitor reduced the rotation gain
@@ -94,7 +98,7 @@ class BatchResult:
 
     @property
     def features_lost(self) -> np.ndarray:
-        return np.array([r.startswith("features_lost") for r in self.reason])
+        return np.array([stops.kind_of(r) == stops.FEATURES_LOST for r in self.reason])
 
 
 class _Scenes:
@@ -136,13 +140,11 @@ class _BatchTriangulation:
 
     def _merge(self, sc, P, L, areas, zp, okp, z0, okl, lt):
         st, est = self.st, self.proto
-        lo, hi = est.depth_range
-        okp = okp & np.isfinite(zp) & (zp > lo) & (zp < hi)
-        okl = okl & np.isfinite(z0) & (z0 > lo) & (z0 < hi)
+        okp, okl = est._accept(zp, okp), est._accept(z0, okl)  # the estimator's own acceptance rule
         oklt = okl.copy() & np.isfinite(lt)
         for i in np.flatnonzero(~(okl & oklt).all(axis=1)):  # rare: an edge without parallax
             fs = FeatureSet(points=P[i], lines=L[i], areas=areas)
-            z0[i], okl[i], lt[i], oklt[i] = est._lines_from_points(fs, zp[i], okp[i], z0[i], okl[i], lt[i], oklt[i], DepthReport(None, None, None))
+            z0[i], okl[i], lt[i], oklt[i] = est.lines_from_points(fs, zp[i], okp[i], z0[i], okl[i], lt[i], oklt[i], DepthReport(None, None, None))
         st.zp[sc] = np.where(okp, zp, st.zp[sc])
         st.z0[sc] = np.where(okl, z0, st.z0[sc])
         st.lt[sc] = np.where(oklt, lt, st.lt[sc])
@@ -225,6 +227,7 @@ def run_batch(
     max_steps: int = 100,
     active_step_mm=PAPER_ACTIVE_STEP_MM,
     gate: float | None = 0.05,
+    guard: Guard | None = Guard(),
     record: bool = False,
 ) -> BatchResult:
     """Run ``law`` from each initial pose in ``T_initial`` (list of SE3 or ``(N, 4, 4)``) toward
@@ -235,7 +238,7 @@ def run_batch(
     The desired features are observed from ``T_desired`` by each scene's sensor (so with noise
     they use the scene's first draws, as in ``sensiservo run``). ``estimator``: a fresh
     :class:`TriangulationDepthEstimator` whose settings are used (default settings if None).
-    ``record``: keep every scene's twists (``BatchResult.twists``).
+    ``gate`` and ``guard`` as in ``run_loop``. ``record``: keep every scene's twists (``BatchResult.twists``).
     """
     kind = _law_inputs(law)
     law.reset()
@@ -259,17 +262,19 @@ def run_batch(
     has_E = np.array([e is not None for e in he])
 
     out = BatchResult(
-        converged=np.zeros(N, bool), steps=np.zeros(N, int), reason=["max_steps"] * N, poses=T.copy(),
+        converged=np.zeros(N, bool), steps=np.zeros(N, int), reason=[stops.MAX_STEPS] * N, poses=T.copy(),
         min_border_px=np.full(N, np.inf), monitor_steps=np.zeros(N, int), moved=np.zeros(N, bool),
         twists=[[] for _ in range(N)] if record else [],
     )
     all_idx = np.arange(N)
+    d_ref = np.maximum(np.sqrt((T[:, :3, 3] ** 2).sum(-1)), np.linalg.norm(T_desired.t))
+    watch = None if guard is None else guard.watch(d_ref)
     # desired features: each scene's sensor at the desired pose (its noise stream's first draws)
     Pd, Ld, _, rd = sensor.observe(np.repeat(np.asarray(T_desired.A, float)[None], N, 0), all_idx)
     alive = np.ones(N, bool)
     for i, r in enumerate(rd):
         if r is not None:
-            out.reason[i], alive[i] = f"features_lost: at the desired pose: {r}", False
+            out.reason[i], alive[i] = stops.at_desired_pose(r), False
     areas = target.areas
     d1, d2 = area_distances(Pd, Ld, areas)
     Sd = d1 * d2  # FeatureSet.area_values of each scene's desired view
@@ -280,7 +285,7 @@ def run_batch(
         ok = np.ones(len(idx), bool)
         for i, r in enumerate(reason):
             if r is not None:
-                out.reason[idx[i]], ok[i] = f"features_lost: {r}", False
+                out.reason[idx[i]], ok[i] = stops.reason(stops.FEATURES_LOST, r), False
         return xy, lines, ok
 
     idx = all_idx[alive]
@@ -303,8 +308,15 @@ def run_batch(
             if record:
                 for i, s in enumerate(idx):
                     out.twists[s].append(twist[i])
-            out.steps[idx] += 1
             step = se3_exp(twist)
+            if watch is not None and len(idx):  # the divergence guard, before the step is executed
+                dist = np.sqrt(((T[idx] @ step)[:, :3, 3] ** 2).sum(-1))
+                stop = watch.check(idx, feature_error(P, Pd[idx]), depth_max(st.zp[idx], st.z0[idx]), dist)
+                go = np.array([r is None for r in stop], bool)
+                for i in np.flatnonzero(~go):
+                    out.reason[idx[i]] = stop[i]
+                idx, P, L, step = idx[go], P[go], L[go], step[go]
+            out.steps[idx] += 1
         else:
             step = np.repeat(np.eye(4)[None], len(idx), 0)
             step[:, :3, 3] = active
@@ -315,16 +327,13 @@ def run_batch(
         T[idx] = T[idx] @ actual
         out.moved[idx] = True
         # the prediction gate, with the estimator's own (unscaled) depths
-        zp = st.zp[idx]
-        predicted, front = moved_points(P, zp, step[:, :3, :3], step[:, :3, 3])
-        pred_ok = np.all(np.isfinite(zp), axis=1) & front
+        predicted, usable = predict_points(P, st.zp[idx], step[:, :3, :3], step[:, :3, 3])
         P_new, L_new, ok = sense(idx, T[idx])
         if gate is not None:
-            with np.errstate(invalid="ignore"):
-                dev = np.sqrt(((P_new - predicted) ** 2).sum(-1)).max(-1)
-            bad = ok & pred_ok & (dev > gate)
+            bad, dev = rejected(P_new, predicted, usable, gate)
+            bad &= ok
             for i in np.flatnonzero(bad):
-                out.reason[idx[i]] = f"features_lost: inconsistent with the executed motion (a point is {dev[i]:.3f} from its prediction > gate {gate})"
+                out.reason[idx[i]] = stops.reason(stops.FEATURES_LOST, stops.gate_rejected(dev[i], gate))
             ok &= ~bad
         idx, P, L, P_new, L_new, step = idx[ok], P[ok], L[ok], P_new[ok], L_new[ok], step[ok]
         if len(idx):
@@ -357,14 +366,14 @@ def _servo(law, kind, prm, ar, areas, P, L, Pd, Ld, Sd, Zp, Zl, Zlt, idx, out):
         cur = FeatureSet(points=P[i], lines=L[i], areas=areas)
         des = FeatureSet(points=Pd[i], lines=Ld[i], areas=areas)
         try:
-            r = law._reference_step(cur, des, DepthEstimate(Zp[i], Zl[i], Zlt[i]))
+            r = law.reference_step(cur, des, DepthEstimate(Zp[i], Zl[i], Zlt[i]))
         except ServoInputError as e:
-            out.reason[s], keep[i] = f"input_error: {e}", False
+            out.reason[s], keep[i] = stops.reason(stops.INPUT_ERROR, e), False
             continue
         twist[i], conv[i] = r.twist, r.converged
         monitor[i] = bool(r.diagnostics.monitor)
     out.monitor_steps[idx] += monitor & keep
     done = keep & (conv != 0)
     for i in np.flatnonzero(done):
-        out.converged[idx[i]], out.reason[idx[i]] = True, "converged"
+        out.converged[idx[i]], out.reason[idx[i]] = True, stops.CONVERGED
     return twist, keep & ~done

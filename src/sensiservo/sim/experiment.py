@@ -21,7 +21,9 @@ from ..control import (
     ServoLaw,
     TriangulationDepthEstimator,
 )
-from .loop import ExactSensor, IdealMover, LoopResult, run_loop
+from .loop import LoopResult, run_loop
+from .movers import IdealMover
+from .sensors import ExactSensor
 from .scenario import Scenario
 from .scene import pose_error_mm_deg
 

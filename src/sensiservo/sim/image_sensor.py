@@ -15,7 +15,7 @@ from spatialmath import SE3
 from ..features import FeatureSet
 from ..vision import Camera
 from ..vision.extract import ExtractParams, extract, track
-from .loop import Observation, true_border_px
+from .sensors import Observation, true_border_px
 from .render import RenderSettings, render
 from .scene import RectangleTarget
 

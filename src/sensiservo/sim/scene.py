@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from spatialmath import SE3
 
-from ..control.depth import DepthEstimate, line_depths
-from ..features import RECTANGLE_AREAS, FeatureSet
+from ..control.depth import DepthEstimate
+from ..features import RECTANGLE_AREAS, FeatureSet, line_depths
 
 __all__ = ["RectangleTarget", "offset_pose", "pose_error_mm_deg", "PAPER_DESIRED_CORNERS"]
 
