@@ -5,7 +5,7 @@ import pytest
 from spatialmath import SE3
 
 from sensiservo.control import ClassicalIBVS, HybridVS, PartiallyDecoupledIBVS, ScaledDepthEstimator, TriangulationDepthEstimator
-from sensiservo.sim import RectangleTarget, offset_pose
+from sensiservo.sim import Guard, RectangleTarget, offset_pose
 from sensiservo.sim.envelope import Envelope
 from sensiservo.sim.batch import run_batch, se3_exp
 from sensiservo.sim.loop import run_loop
@@ -33,18 +33,19 @@ def scenes(rng, n):
     return [Envelope().sample(rng, TARGET, T_DES)[1] for _ in range(n)]
 
 
-def single(law, T0, noise, seed, believed=None, he=None, scale=1.0):
+def single(law, T0, noise, seed, believed=None, he=None, scale=1.0, T_des=T_DES, **kw):
     est = TriangulationDepthEstimator()
     sensor = ExactSensor(Camera.Example(), noise, np.random.default_rng(seed), believed)
-    return run_loop(law, TARGET, T_DES, T0, sensor, IdealMover(he), est if scale == 1.0 else ScaledDepthEstimator(est, scale))
+    return run_loop(law, TARGET, T_des, T0, sensor, IdealMover(he), est if scale == 1.0 else ScaledDepthEstimator(est, scale), **kw)
 
 
-def compare(law, T0s, noise=0.0, believed=None, he=None, scale=1.0, tol=1e-12):
+def compare(law, T0s, noise=0.0, believed=None, he=None, scale=1.0, tol=1e-12, T_des=T_DES, **kw):
+    """``run_batch`` and ``run_loop`` scene by scene; ``kw`` (``gate``, ``guard``, ``max_steps``) go to both."""
     n = len(T0s)
     seeds = list(range(100, 100 + n))
-    b = run_batch(law, TARGET, T_DES, T0s, noise_px=noise, seeds=seeds, believed=believed, hand_eye_error=he, depth_scale=scale, record=True)
+    b = run_batch(law, TARGET, T_des, T0s, noise_px=noise, seeds=seeds, believed=believed, hand_eye_error=he, depth_scale=scale, record=True, **kw)
     for i, T0 in enumerate(T0s):
-        r = single(law, T0, noise, seeds[i], None if believed is None else believed[i], None if he is None else he[i], scale)
+        r = single(law, T0, noise, seeds[i], None if believed is None else believed[i], None if he is None else he[i], scale, T_des, **kw)
         assert b.reason[i] == r.reason and b.steps[i] == r.steps and b.converged[i] == r.converged, i
         tw = np.array([s.twist for s in r.results if not s.converged]).reshape(-1, 6)
         assert b.twists[i].shape == tw.shape
@@ -97,3 +98,20 @@ def test_batch_rejects_what_it_cannot_run(rng):
         from sensiservo.control import DifferentialDepthEstimator
 
         run_batch(PartiallyDecoupledIBVS(), TARGET, T_DES, T0s, estimator=DifferentialDepthEstimator())
+
+
+def test_batch_guard_stops_the_same_scenes_at_the_same_step(rng):
+    """The divergence guard (sim.guard) in both engines: classical IBVS retreating from 150-180
+    deg about the optical axis (the workspace rule; with it off, the depth rule at a low
+    threshold), and gains past the stability limit near the goal (the feature-error rule)."""
+    T8 = SE3.Trans(0, 0, -0.8)  # 800 mm from the board: room to move with the target in view
+    turned = [offset_pose(T8, (rng.uniform(-5, 5), rng.uniform(-5, 5), 0, 0, 0, a)) for a in np.linspace(150, 180, 6)]
+    b = compare(ClassicalIBVS(), turned, T_des=T8, tol=1e-9)  # (ill-conditioned near 180 deg: 1e-12 is too tight)
+    assert all(r.startswith("workspace") for r in b.reason), b.reason
+    assert np.all(np.linalg.norm(b.poses[:, :3, 3], axis=1) <= 3 * 0.8)
+    b = compare(ClassicalIBVS(), turned, T_des=T8, tol=1e-9, guard=Guard(workspace_factor=None, depth_factor=1.5))
+    assert all(r.startswith("depth") for r in b.reason) and b.steps.min() > 0, b.reason
+    near = [offset_pose(T8, np.concatenate([rng.uniform(-10, 10, 3), rng.uniform(-1, 1, 3)])) for _ in range(10)]
+    for law in (ClassicalIBVS(2.2, 2.2, limits=None), PartiallyDecoupledIBVS(2.2, 2.2, limits=None)):
+        b = compare(law, near, T_des=T8, tol=1e-9)
+        assert sum(r.startswith("diverging") for r in b.reason) >= 5, b.reason

@@ -35,7 +35,7 @@ from ..features.geometry import area_distances, polygon_lines
 from ..vision import Camera
 from . import stops
 from .gate import predict_points, rejected
-from .guard import Guard, depth_max, feature_error
+from .guard import Guard, depth_median, feature_error
 from .loop import PAPER_ACTIVE_STEP_MM
 from .scene import RectangleTarget
 from .sensors import border_px
@@ -311,7 +311,7 @@ def run_batch(
             step = se3_exp(twist)
             if watch is not None and len(idx):  # the divergence guard, before the step is executed
                 dist = np.sqrt(((T[idx] @ step)[:, :3, 3] ** 2).sum(-1))
-                stop = watch.check(idx, feature_error(P, Pd[idx]), depth_max(st.zp[idx], st.z0[idx]), dist)
+                stop = watch.check(idx, feature_error(P, Pd[idx]), depth_median(st.zp[idx], st.z0[idx]), dist)
                 go = np.array([r is None for r in stop], bool)
                 for i in np.flatnonzero(~go):
                     out.reason[idx[i]] = stop[i]

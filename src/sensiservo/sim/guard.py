@@ -10,19 +10,23 @@ executed (checked in this order; the first that fires is the stop reason):
   the larger of the initial and the desired camera distances from it. Default 3: a servo from
   0.8 m never needs 2.4 m, while a retreat to infinity is stopped while the target is still
   in view. The step is not executed (and not counted).
-- ``depth`` -- a depth estimate (point or line foot point, the estimator's own, before any
-  ``ScaledDepthEstimator`` factor) exceeds ``depth_factor`` x ``d_ref``. Default 10: inside
-  the workspace no true depth exceeds ~3 ``d_ref`` plus the target's size, so such an estimate
-  is the estimator running away (noise amplified by a near-degenerate baseline, features
-  mismatched), not the scene; it is caught long before the estimator's own 20 m range cap.
+- ``depth`` -- the median of the depth estimates (points and line foot points, the
+  estimator's own, before any ``ScaledDepthEstimator`` factor) exceeds ``depth_factor`` x
+  ``d_ref``. Default 10: inside the workspace no true depth exceeds ~3 ``d_ref`` plus the
+  target's size, so the estimate as a whole has run away (a drifting scale, features
+  mismatched), not the scene; it is caught long before the estimator's 20 m range cap. The
+  median, not the largest: one feature's estimate from a near-degenerate baseline can spike
+  to 20 m for a step in runs that converge (the differential estimator's first steps, a
+  camera hovering at the noise floor), and the law rides it out.
 - ``diverging`` -- the feature error (RMS distance of the image points from their desired
   positions, normalized units; the same for every law, whatever features it servos on) rose
-  on each of the last ``diverge_steps`` servo steps and is now above ``diverge_ratio`` x its
-  smallest value of the run. Default 5 steps, ratio 2: a gain of the wrong sign or a step
-  that overshoots (error x (1 + g) per step) is caught within ~5 steps, while a converging
-  law's transient rise (the error growing while the camera swings round) or noise at the
-  noise floor (a run whose thresholds are below it) does not rise 5 times in a row *and*
-  double.
+  on each of the last ``diverge_steps`` servo steps and is now above both its value at the
+  first servo step and ``diverge_ratio`` x its smallest value of the run: worse than where
+  the run started, and still getting worse. Default 5 steps, ratio 2: a gain past the
+  stability limit (error x |1 - g| per step) is caught within ~5 steps of leaving its best,
+  while a converging law's transient rise stays below the start, and noise at the noise floor
+  (a run whose thresholds are below it rises 5 times in a row now and then) stays far below
+  the error the run started from.
 
 ``None`` disables a rule; :class:`Guard` ``(None, None, None)`` (or ``guard=None`` in the
 loops) disables all. The rules are vectorized over scenes so that ``run_loop`` (one scene)
@@ -36,13 +40,14 @@ and ``run_batch`` (N scenes) run the same code.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from .stops import DEPTH, DIVERGING, WORKSPACE, reason
 
-__all__ = ["Guard", "Watch", "feature_error", "depth_max"]
+__all__ = ["Guard", "Watch", "feature_error", "depth_median"]
 
 
 def feature_error(points: np.ndarray, desired: np.ndarray) -> np.ndarray:
@@ -50,11 +55,14 @@ def feature_error(points: np.ndarray, desired: np.ndarray) -> np.ndarray:
     return np.sqrt(((points - desired) ** 2).sum(-1).mean(-1))
 
 
-def depth_max(*depths: np.ndarray) -> np.ndarray:
-    """Largest finite depth ``(...)`` over the last axis of the given arrays (NaN where none is)."""
+def depth_median(*depths: np.ndarray) -> np.ndarray:
+    """Median ``(...)`` of the finite depths over the last axis of the given arrays, together
+    (NaN where none is finite: nothing estimated yet)."""
     z = np.concatenate([np.asarray(d, float) for d in depths], axis=-1)
-    z = np.where(np.isfinite(z), z, -np.inf).max(-1)
-    return np.where(np.isfinite(z), z, np.nan)
+    z = np.where(np.isfinite(z), z, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: NaN, as documented
+        return np.nanmedian(z, axis=-1)
 
 
 @dataclass(frozen=True)
@@ -87,12 +95,13 @@ class Watch:
     def __init__(self, guard: Guard, d_ref: np.ndarray):
         self.guard, self.d_ref = guard, d_ref
         n = len(d_ref)
+        self.first = np.full(n, np.nan)  # the feature error at the first servo step
         self.best = np.full(n, np.inf)  # smallest feature error so far
         self.last = np.full(n, np.nan)  # the previous servo step's feature error
         self.rises = np.zeros(n, dtype=int)  # consecutive servo steps on which it rose
 
     def check(self, idx: np.ndarray, error: np.ndarray, depth: np.ndarray, distance: np.ndarray) -> list[str | None]:
-        """One servo step of scenes ``idx (k,)``: their feature errors, largest depth estimates
+        """One servo step of scenes ``idx (k,)``: their feature errors, median depth estimates
         (NaN: none) and the commanded poses' distances from the target centre, each ``(k,)``.
         Returns each scene's stop reason, None to go on."""
         g, d = self.guard, self.d_ref[idx]
@@ -100,19 +109,20 @@ class Watch:
         self.rises[idx] = np.where(rose, self.rises[idx] + 1, 0)
         self.last[idx] = error
         self.best[idx] = np.minimum(self.best[idx], error)
+        self.first[idx] = np.where(np.isnan(self.first[idx]), error, self.first[idx])
         out: list[str | None] = [None] * len(idx)
         with np.errstate(invalid="ignore"):  # NaN depths compare False
             far = np.zeros(len(idx), bool) if g.workspace_factor is None else distance > g.workspace_factor * d
             deep = np.zeros(len(idx), bool) if g.depth_factor is None else depth > g.depth_factor * d
         grew = np.zeros(len(idx), bool)
         if g.diverge_steps is not None:
-            grew = (self.rises[idx] >= g.diverge_steps) & (error > g.diverge_ratio * self.best[idx])
+            grew = (self.rises[idx] >= g.diverge_steps) & (error > self.first[idx]) & (error > g.diverge_ratio * self.best[idx])
         for i in np.flatnonzero(far | deep | grew):
             if far[i]:
                 out[i] = reason(WORKSPACE, f"camera would leave the allowed workspace ({distance[i]:.2f} m from the target centre > {g.workspace_factor:g} x {d[i]:.2f} m)")
             elif deep[i]:
-                out[i] = reason(DEPTH, f"estimate ran away (a depth of {depth[i]:.2f} m > {g.depth_factor:g} x {d[i]:.2f} m)")
+                out[i] = reason(DEPTH, f"estimate ran away (median depth {depth[i]:.2f} m > {g.depth_factor:g} x {d[i]:.2f} m)")
             else:
                 s = idx[i]
-                out[i] = reason(DIVERGING, f"feature error grew for {self.rises[s]} steps ({self.best[s]:.4f} -> {error[i]:.4f}, > {g.diverge_ratio:g} x its best)")
+                out[i] = reason(DIVERGING, f"feature error grew for {self.rises[s]} steps (to {error[i]:.4f}; first {self.first[s]:.4f}, best {self.best[s]:.4f})")
         return out

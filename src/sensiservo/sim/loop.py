@@ -31,7 +31,7 @@ from ..features import FeatureSet
 from ..vision import Camera
 from . import stops
 from .gate import predict_points, rejected
-from .guard import Guard, depth_max, feature_error
+from .guard import Guard, depth_median, feature_error
 from .movers import IdealMover, MotionRefused, Mover
 from .scene import RectangleTarget
 from .sensors import ExactSensor, Observation, Sensor
@@ -159,9 +159,9 @@ def run_loop(
             step = SE3.Exp(res.twist)
             if watch is not None:
                 z = own.estimate
-                zmax = np.full(1, np.nan) if z is None else depth_max(z.points, z.lines_z0)[None]
+                zmed = np.full(1, np.nan) if z is None else depth_median(z.points, z.lines_z0)[None]
                 err = feature_error(f.points, desired.points)[None]
-                (stop,) = watch.check(scene, err, zmax, np.array([np.linalg.norm((T * step).t)]))
+                (stop,) = watch.check(scene, err, zmed, np.array([np.linalg.norm((T * step).t)]))
                 if stop is not None:  # the step is not executed
                     out.reason = stop
                     return out
