@@ -1,11 +1,12 @@
 """The feature-level closed loop for N scenes at once: the batched engine of campaigns.
 
 :func:`run_batch` runs what :func:`~sensiservo.sim.loop.run_loop` runs with an
-:class:`~sensiservo.sim.sensors.ExactSensor`, an :class:`~sensiservo.sim.movers.IdealMover` and a
-:class:`~sensiservo.control.TriangulationDepthEstimator` -- the active step, the servo steps,
-the prediction gate, the divergence guard, every stop reason -- for N scenes in arrays of shape ``(N, ...)``, and
-gives each scene the same result as the single-scene loop (to rounding; tested on whole
-trajectories and on campaign rows). Each scene may have its own initial pose, noise stream
+:class:`~sensiservo.sim.sensors.ExactSensor`, an :class:`~sensiservo.sim.movers.IdealMover`
+and a :class:`~sensiservo.control.TriangulationDepthEstimator` -- the active step, the servo
+steps, the prediction gate and the divergence guard (the same functions: :mod:`.gate`,
+:mod:`.guard`), every stop reason (:mod:`.stops`) -- for N scenes in arrays of shape
+``(N, ...)``, and gives each scene the same result as the single-scene loop (to rounding;
+tested on whole trajectories and on campaign rows). Each scene may have its own initial pose, noise stream
 (its own seeded generator, drawn in the single loop's order), believed intrinsics and
 hand-eye error, so a campaign's trials map one-to-one onto scenes.
 
@@ -238,7 +239,8 @@ def run_batch(
     The desired features are observed from ``T_desired`` by each scene's sensor (so with noise
     they use the scene's first draws, as in ``sensiservo run``). ``estimator``: a fresh
     :class:`TriangulationDepthEstimator` whose settings are used (default settings if None).
-    ``gate`` and ``guard`` as in ``run_loop``. ``record``: keep every scene's twists (``BatchResult.twists``).
+    ``gate`` and ``guard``: as in ``run_loop``. ``record``: keep every scene's twists
+    (``BatchResult.twists``).
     """
     kind = _law_inputs(law)
     law.reset()
