@@ -12,7 +12,7 @@ from .linalg import solve3, sym_eig
 
 # T_INFORMATIVE: new estimates computed; T_UNINFORMATIVE: the window's baseline is too short
 T_INFORMATIVE, T_UNINFORMATIVE = 0, 1
-_LINE_STEP = 0.1  # depth.line_depths' step along the image line (1/Z is affine there: exact)
+_LINE_STEP = 0.1  # features.space.line_depths' step along the image line (1/Z is affine there: exact)
 
 
 @_jit
