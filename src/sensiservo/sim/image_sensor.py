@@ -50,12 +50,12 @@ class ImageSensor:
         if self.keep_images:
             self.images.append(img)
         cam = self.believed or self.camera
-        ex = None
         guess = cam.project(hint) if hint is not None else (cam.project(self._previous.points) if self._previous is not None else None)
-        if guess is not None:
-            ex = track(img, cam, guess, previous=self._previous, params=self.params)
-            self.n_tracked += ex.found
-        if ex is None or not ex.found:
+        if guess is not None:  # track falls back to the full pipeline itself, and says so
+            ex = track(img, cam, guess, previous=self._previous, params=self.params, fallback=True)
+            self.n_full += ex.fallback
+            self.n_tracked += ex.found and not ex.fallback
+        else:
             ex = extract(img, cam, previous=self._previous, params=self.params)
             self.n_full += 1
         if not ex.found:
