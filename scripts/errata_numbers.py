@@ -135,6 +135,24 @@ def eq22_wrap():
     print(f"(22) w = -0.6 L_lw^+ dtheta [deg]: raw {w_raw.round(2).tolist()}, wrapped {w_wrapped.round(2).tolist()} (true correction: wz = +1.8)")
 
 
+def eq24(n=300):
+    from groundtruth import moved
+
+    from sensiservo.control.proposed import L_xv, L_xw, compensation
+
+    rng = np.random.default_rng(SEED)
+    ratios = []
+    for _ in range(n):
+        C = random_rectangle(rng)
+        fs = FeatureSet.from_corners(project(C))
+        w = rng.normal(size=3)
+        w *= np.radians(5.0) / np.linalg.norm(w)
+        v = compensation(np.linalg.pinv(L_xv(fs.points, C[:, 2])), L_xw(fs.points), w)
+        rot_only = project(moved(C, np.r_[0, 0, 0, w], 1.0)) - fs.points
+        ratios.append(np.linalg.norm(project(moved(C, np.r_[v, w], 1.0)) - fs.points) / np.linalg.norm(rot_only))
+    print(f"(24) point motion left by [v_caw, w] / by w alone, 5 deg steps on {n} rectangles: p50 {np.median(ratios):.3f}, max {max(ratios):.3f}")
+
+
 def eq27():
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
     from test_proposed import area_change_ratio
@@ -168,6 +186,8 @@ def tables():
     shoelace = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
     fs = FeatureSet.from_corners(P, areas=((0, 1, 2), (1, 2, 3), (2, 3, 0), (3, 0, 1)))  # each corner x its two opposite edges
     side = np.linalg.norm(P - np.roll(P, -1, axis=0), axis=1)
+    d1, d2 = fs.distances()
+    print(f"(18) Table II corner-to-opposite-line distances: {min(d1.min(), d2.min()):.3f} to {max(d1.max(), d2.max()):.3f}")
     print(f"area: shoelace of Table II {shoelace:.4f}; S = d1 d2 per corner {fs.area_values().round(4).tolist()} (printed 0.2013, ratio {0.2013 / shoelace:.3f})")
     print(f"size: Table II sides x 480 mm (fronto-parallel) AB, BC, CD, DA = {(side * 480).round(1).tolist()} mm")
     # the plane from the two vanishing points, if ABCD is the image of a rectangle
@@ -213,6 +233,7 @@ if __name__ == "__main__":
     eq15_16()
     eq17_18()
     eq22_wrap()
+    eq24()
     eq27()
     eq30_31()
     eq35()

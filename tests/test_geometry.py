@@ -38,7 +38,7 @@ def test_intersect_inverts_line_through(rng):
 
 
 def test_paper_tables_are_consistent():
-    """Table II corners lie on Table I lines (ERRATA §3): line1 AB, line2 BC, line3 CD, line4 DA."""
+    """Table II corners lie on Table I lines (docs/errata.md#tables-units): line1 AB, line2 BC, line3 CD, line4 DA."""
     rho = np.array([0.1898, 0.3646, 0.2269, 0.3170])
     theta = np.radians([-90.94, -1.1153, 88.7526, 179.453])
     pts = np.array([[-0.3188, -0.1846], [0.3608, -0.1958], [0.3689, 0.2189], [-0.3148, 0.2338]])

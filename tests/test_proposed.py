@@ -76,7 +76,7 @@ def test_compensation_cancels_rotational_point_motion(rng):
 
 def area_change_ratio(rng, sign, n=300, tilt=(0.0, 30.0)):
     """RMS of the true area change over one step with [v_cap + v_caw, w], relative to the area
-    change of the rotation alone, at zero point and area error (ERRATA.md (27))."""
+    change of the rotation alone, at zero point and area error (docs/errata.md#eq-27)."""
     num = den = 0.0
     for _ in range(n):
         C = random_rectangle(rng, tilt_deg=tilt)
