@@ -238,8 +238,9 @@ def test_table_ii_is_a_327_5_by_200_mm_rectangle_at_480_mm():
 
 
 def test_rho_nonnegative_convention_aliases_rolls_beyond_90_deg():
-    """With rho >= 0 and lines compared undirected (theta mod pi), a camera roll of 100 deg reads
-    as -80 deg and one of 180 deg as none: the paper's convention, which sensiservo keeps
+    """With rho >= 0 and lines compared undirected (theta mod pi, the paper's comparison, kept as
+    ``lines="undirected"``), a camera roll of 100 deg reads as +80 deg and one of 180 deg as
+    none; with the tracked lines' directions (the default) every roll reads as itself
     (docs/errata.md#rho-convention). Geometry: a roll of a changes every line angle by -a."""
     from spatialmath import SE3
 
@@ -248,21 +249,26 @@ def test_rho_nonnegative_convention_aliases_rolls_beyond_90_deg():
     target, T = RectangleTarget(), SE3.Trans(0, 0, -0.48)
     des = target.features(T)
     for roll, read in ((60.0, -60.0), (100.0, 80.0), (180.0, 0.0)):
-        err = target.features(T * SE3.Rz(np.radians(roll))).error(des).line_theta
-        np.testing.assert_allclose(np.degrees(err), read, atol=1e-9)
+        cur = target.features(T * SE3.Rz(np.radians(roll)))
+        np.testing.assert_allclose(np.degrees(cur.error(des, lines="undirected").line_theta), read, atol=1e-9)
+        directed = np.degrees(cur.error(des, lines="directed").line_theta)
+        np.testing.assert_allclose(np.abs(directed) if roll == 180.0 else directed, 180.0 if roll == 180.0 else -roll, atol=1e-9)
 
 
 def test_rho_nonnegative_convention_flips_the_area_sign_off_centre():
-    """A lateral camera shift parallel to the board keeps the image's shape, so |S| is unchanged;
-    once the image origin leaves the rectangle, d of corner A to line BC (eq. 13, rho >= 0)
-    changes sign and S = -S* (docs/errata.md#rho-convention)."""
+    """A lateral camera shift parallel to the board keeps the image's shape, so S is unchanged.
+    With rho >= 0 lines, once the image origin leaves the rectangle, d of corner A to line BC
+    (eq. 13) changes sign and S = -S*; with directed lines (the default) it does not
+    (docs/errata.md#rho-convention)."""
     from spatialmath import SE3
 
+    from sensiservo.features import FeatureSet
     from sensiservo.sim import RectangleTarget
 
     target, T = RectangleTarget(), SE3.Trans(0, 0, -0.48)
     S_des = target.features(T).area_values()[0]
-    S_in = target.features(T * SE3.Trans(0.10, 0, 0)).area_values()[0]
-    S_out = target.features(T * SE3.Trans(0.18, 0, 0)).area_values()[0]
-    assert S_in == pytest.approx(S_des, rel=1e-12)
-    assert S_out == pytest.approx(-S_des, rel=1e-12)
+    for dx in (0.10, 0.18):
+        f = target.features(T * SE3.Trans(dx, 0, 0))
+        assert f.area_values()[0] == pytest.approx(S_des, rel=1e-12)
+        undirected = FeatureSet(f.points, f.lines, f.areas)  # rho >= 0 lines only
+        assert undirected.area_values()[0] == pytest.approx(S_des if dx < 0.15 else -S_des, rel=1e-12)

@@ -11,7 +11,7 @@ Two estimators share one interface (:meth:`DepthEstimator.update`):
   rates taken as (feature change) / T_c and the motion's twist (``SE3.log``) as velocity x T_c.
   ``point_formula="eq30"`` is (30) verbatim (mean of the two single-axis inversions, 0/0
   when ``x vz = vx``); the default ``"lsq"`` is the least-squares combination of both axes
-  ``Z = |a|^2 / (a . b)`` (ERRATA.md (30)), which never divides by a vanishing single axis.
+  ``Z = |a|^2 / (a . b)`` (docs/errata.md#eq-30), which never divides by a vanishing single axis.
 - :class:`TriangulationDepthEstimator` -- ours: multi-view least-squares triangulation of
   each point (rays) and each 3-D line (interpretation planes) over a window of recent views
   with their executed motions. It is exact for noise-free features and any motion size (the
@@ -131,7 +131,7 @@ def line_depth_eq31(rho, theta, drho, v, w) -> np.ndarray:
 
 
 def line_lambda_theta_rate(rho, theta, dtheta, v, w) -> np.ndarray:
-    """Companion of eq. (31) from the theta row of corrected (11) (ERRATA.md (31)):
+    """Companion of eq. (31) from the theta row of corrected (11) (docs/errata.md#eq-31):
     ``lt = (dtheta + rho c wx + rho s wy + wz) / (c vx + s vy - rho vz)``."""
     c, s = np.cos(theta), np.sin(theta)
     with np.errstate(divide="ignore", invalid="ignore"):

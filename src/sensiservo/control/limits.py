@@ -69,7 +69,7 @@ class Thresholds:
     """Convergence thresholds on feature errors (all must hold).
 
     ``angle`` (rad) applies to line angles and to theta-u; ``point`` and ``area`` are in
-    normalized-plane units (ERRATA.md §3: the paper's "mm" labels are unitless normalized
+    normalized-plane units (docs/errata.md#tables-units: the paper's "mm" labels are unitless normalized
     values); ``log_depth`` is for the 2.5-D law's log(Z/Z*).
     """
 

@@ -124,7 +124,7 @@ def position_step(L_xsv_pinv: np.ndarray, e_points: np.ndarray, e_areas: np.ndar
 
     ``S_w = L_sw w_xy`` is the area change the step's rotation causes (eq. 26). The printed
     (27) has ``Delta S - S_dot_w T_c`` (``sign = -1``); with ``Delta = current - desired`` the
-    rotation's area change belongs in the predicted error, ``+`` (ERRATA.md (27)), which
+    rotation's area change belongs in the predicted error, ``+`` (docs/errata.md#eq-27), which
     ``tests/test_proposed.py::test_area_rotation_sign`` confirms by simulating one step.
     """
     e = np.concatenate([e_points.ravel(), e_areas + sign * S_w])

@@ -23,7 +23,7 @@ def distance_L(
 
     From (14), ``d_dot = rho_dot - c x_dot - s y_dot + (x s - y c) theta_dot``, with the point
     rows of (1) and the line rows of (11). All six columns are returned (the printed (15)
-    drops wz; that entry is exactly 0). Corrections to the printed (16) (ERRATA.md):
+    drops wz; that entry is exactly 0). Corrections to the printed (16) (docs/errata.md#eq-16):
 
     - vz: ``rho/z0 - (x c + y s)/z`` -- the printed ``x c - y s`` has a sign error;
     - with ``lambda_theta`` (the theta row's translational factor, see ``line_L_lambda``)

@@ -43,7 +43,7 @@ def line_lambda_theta(rho: ArrayLike, dtheta: float, z1: ArrayLike, z2: ArrayLik
     """``lt = (1/z1 - 1/z2) / (2 rho tan(dtheta))``: translational factor of the theta row.
 
     Derived from eq. (10): the paper's ``L_theta_vx = lt cos(theta)`` and
-    ``L_theta_vy = lt sin(theta)`` exactly, for any ``dtheta`` (ERRATA.md §2).
+    ``L_theta_vy = lt sin(theta)`` exactly, for any ``dtheta`` (docs/errata.md#eq-11-theta).
     """
     dtheta = _check_dtheta(dtheta)
     rho = finite("rho", rho)
@@ -110,7 +110,7 @@ def line_L(
       with ``L_thvx, L_thvy`` as printed in (10), where ``rho1 = rho / cos(dtheta)`` is the polar
       radius of P1 (eq. 6).
 
-    Corrections (ERRATA.md, verified by finite differences in ``tests/test_line.py``): the
+    Corrections (docs/errata.md#eq-11-theta, verified by finite differences in ``tests/test_line.py``): the
     printed vz entry ``1/(2 z2) - 1/(2 z1)`` lacks the factor ``cot(dtheta)``; the printed
     w entries ``-rho1 c, -rho1 s`` are exact only with ``rho1`` read as the line's rho. With
     these, the matrix equals the exact line Jacobian for **every** ``dtheta`` in (0, pi/2).
@@ -162,7 +162,7 @@ def line_L_rotation(rho: ArrayLike, theta: ArrayLike) -> np.ndarray:
     """The simplified theta row, eq. (12): ``[0, 0, 0, -rho c, -rho s, -1]``.
 
     Exact only for lines parallel to the image plane (``z1 = z2``, ``lt = 0``); otherwise it
-    ignores the theta change caused by translation (ERRATA.md §2 gives its size). Scalars
+    ignores the theta change caused by translation (docs/errata.md#eq-12 gives its size). Scalars
     give ``(1, 6)``, M lines give ``(M, 6)``; these rows stacked are ``[0 | L_lw]`` of eq. (19).
     """
     rho, theta = finite("rho", rho), finite("theta", theta)

@@ -189,7 +189,7 @@ def paper_desired_pose(target: RectangleTarget, distance_m: float = 0.48) -> SE3
     orientation (about 2.7 / 3.0 / 0.9 deg roll/pitch/yaw) and the position; the position is
     then scaled so that the camera-to-plane distance is ``distance_m`` (the paper's 480 mm).
     Table II is not exactly the image of a rectangle (its vanishing directions are 89.7 deg
-    apart, ERRATA.md §3), so the fitted corners differ from the table
+    apart, docs/errata.md#rectangle-size), so the fitted corners differ from the table
     (0.0068 at most, ~12 px; line angles up to 1.2 deg); ``sensiservo run`` prints both.
     """
     import cv2

@@ -32,7 +32,7 @@ PAPER_DESIRED_CORNERS = np.array([[-0.3188, -0.1846], [0.3608, -0.1958], [0.3689
 @dataclass(frozen=True)
 class RectangleTarget:
     """A ``width`` x ``height`` (m) rectangle; default 327.5 x 200 mm, the size the paper's
-    Tables I-II imply at the 480 mm desired distance (ERRATA.md §3)."""
+    Tables I-II imply at the 480 mm desired distance (docs/errata.md#rectangle-size)."""
 
     width: float = 0.3275
     height: float = 0.2000
