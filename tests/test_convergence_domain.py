@@ -204,3 +204,39 @@ def test_directed_law_needs_directions():
         PartiallyDecoupledIBVS().step(bare, bare, DepthEstimate.constant(bare, 0.8))
     r = PartiallyDecoupledIBVS(line_angles="undirected").step(bare, bare, DepthEstimate.constant(bare, 0.8))
     assert r.converged
+
+
+@pytest.mark.parametrize("method", ["proposed", "2.5d", "ibvs", "pbvs"])
+@pytest.mark.parametrize("arm", [False, True])
+def test_active_step_keeps_a_board_that_fills_the_image_in_view(method, arm):
+    """The paper scenario after an 80 mm approach along the optical axis: the board fills the
+    image and the paper's (-20, -10, 0) mm first step pushed corners out (every method stopped
+    at step 1, features lost). The active step now goes back along the axis instead."""
+    from sensiservo.sim.experiment import run_method
+    from sensiservo.sim.scenario import Scenario
+
+    sc = Scenario.model_validate({"initial": {"offset_mm_deg": [0, 0, 80, 0, 0, 0]}})
+    r = run_method(method, sc, features_only=True, arm=arm).result
+    assert r.converged, r.reason
+    assert r.min_border_px > 0
+
+
+def test_active_step_choice_keeps_the_corners_in_view(rng):
+    """Whatever the rule picks, executing it (true projection) leaves every corner inside the
+    image; where the paper's step fits by the margin rule, the rule keeps it."""
+    from sensiservo.sim.active import PAPER_ACTIVE_STEP_MM, choose_active_step
+    from sensiservo.vision import Camera
+
+    cam = Camera.Example()
+    kept = 0
+    for _ in range(200):
+        T = SE3.Trans(*rng.uniform(-0.12, 0.12, 2), -rng.uniform(0.33, 0.9)) * SE3.Rz(rng.uniform(-np.pi, np.pi)) * SE3.Rx(rng.uniform(-0.2, 0.2))
+        P = BOARD.corners_camera(T)
+        uv = cam.project(P[:, :2] / P[:, 2:3])
+        if not cam.in_image(uv, 0.0).all():
+            continue
+        d = choose_active_step(uv, (cam.width, cam.height))
+        kept += np.array_equal(d, PAPER_ACTIVE_STEP_MM)
+        P2 = BOARD.corners_camera(T * SE3.Trans(d * 1e-3))
+        assert cam.in_image(cam.project(P2[:, :2] / P2[:, 2:3]), 0.0).all(), (T, d)
+    assert kept > 20

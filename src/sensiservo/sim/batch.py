@@ -37,7 +37,7 @@ from ..vision import Camera
 from . import stops
 from .gate import predict_points, rejected
 from .guard import Guard, depth_median, feature_error
-from .loop import PAPER_ACTIVE_STEP_MM
+from .active import AUTO, resolve_active_step
 from .scene import RectangleTarget
 from .sensors import border_px
 
@@ -191,6 +191,7 @@ class _BatchSensor:
         if self.noise_px > 0:
             for i in np.flatnonzero(seen):  # each scene's own stream, in the single loop's order
                 uv[i] = uv[i] + self.rngs[idx[i]].normal(0.0, self.noise_px, (n, 2))
+        self.uv = uv  # the measured corners (px) of this call, for the active step's choice
         xy = np.full_like(uv, np.nan)
         rows = np.flatnonzero(seen)
         g = self.group[idx[rows]]
@@ -226,7 +227,7 @@ def run_batch(
     estimator: TriangulationDepthEstimator | None = None,
     depth_scale: float = 1.0,
     max_steps: int = 100,
-    active_step_mm=PAPER_ACTIVE_STEP_MM,
+    active_step_mm=AUTO,
     gate: float | None = 0.05,
     guard: Guard | None = Guard(),
     record: bool = False,
@@ -292,13 +293,16 @@ def run_batch(
 
     idx = all_idx[alive]
     P, L, ok = sense(idx, T[idx])
+    size = (sensor.camera.width, sensor.camera.height)
+    # each scene's active step from its own first measured corners, as run_loop chooses it
+    steps_mm = [resolve_active_step(active_step_mm, sensor.uv[i], size) for i in np.flatnonzero(ok)]
     idx, P, L = idx[ok], P[ok], L[ok]
     n = target.corners().shape[0]
     st = _Scenes(N, n, n, proto.window)  # a closed polygon: as many lines as corners
     tri = _BatchTriangulation(proto, st)
     ar = PartiallyDecoupledIBVS.areas_array(areas)
     prm = law.kernel_params()
-    active = None if active_step_mm is None else np.asarray(active_step_mm, float) * 1e-3
+    active = None if active_step_mm is None else np.array(steps_mm).reshape(-1, 3) * 1e-3  # rows follow idx
     n_motions = 0 if active is None else 1
     for k in range(max_steps + n_motions):
         if len(idx) == 0:
@@ -321,7 +325,7 @@ def run_batch(
             out.steps[idx] += 1
         else:
             step = np.repeat(np.eye(4)[None], len(idx), 0)
-            step[:, :3, 3] = active
+            step[:, :3, 3] = active  # the first motion: idx is still every scene seen at the start
         if len(idx) == 0:
             break
         # the ideal mover: the camera really moves by E step E^-1; the reported motion is step

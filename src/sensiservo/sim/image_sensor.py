@@ -62,4 +62,4 @@ class ImageSensor:
             self._previous = None
             return Observation(None, ex.reason, border)
         self._previous = ex.features
-        return Observation(ex.features, None, border, ex.corners_px)
+        return Observation(ex.features, None, border, ex.corners_px, (self.camera.width, self.camera.height))

@@ -30,6 +30,7 @@ from ..control import DepthEstimator, ServoInputError, ServoLaw, StepResult, Tri
 from ..features import FeatureSet
 from ..vision import Camera
 from . import stops
+from .active import AUTO, PAPER_ACTIVE_STEP_MM, resolve_active_step
 from .gate import predict_points, rejected
 from .guard import Guard, depth_median, feature_error
 from .movers import IdealMover, MotionRefused, Mover
@@ -38,7 +39,6 @@ from .sensors import ExactSensor, Observation, Sensor
 
 __all__ = ["LoopResult", "run_loop", "run_feature_loop", "PAPER_ACTIVE_STEP_MM"]
 
-PAPER_ACTIVE_STEP_MM = (-20.0, -10.0, 0.0)
 
 
 @dataclass
@@ -81,7 +81,7 @@ def run_loop(
     mover: Mover,
     estimator: DepthEstimator | None = None,
     max_steps: int = 100,
-    active_step_mm=PAPER_ACTIVE_STEP_MM,
+    active_step_mm=AUTO,
     desired: FeatureSet | None = None,
     on_step=None,
     gate: float | None = 0.05,
@@ -98,6 +98,11 @@ def run_loop(
     executed motion; a measured point farther than ``gate`` from its prediction means the
     sensor is not seeing the same target (half of it hidden, a wrong quadrilateral picked) and
     the run stops as features lost, before any command is computed from it. None disables it.
+
+    ``active_step_mm``: the first, active step (§IV-B) that initialises the depths: a 3-vector
+    (mm, camera frame), None, or ``"auto"`` (default): the paper's (-20, -10, 0) mm unless the
+    measured corners are too near the borders it moves them toward, then the opposite step,
+    then a step back along the optical axis (:mod:`sensiservo.sim.active`).
 
     ``guard``: the divergence guard's thresholds (:class:`~sensiservo.sim.guard.Guard`: the
     workspace, the depth estimate, the feature error's growth), checked on every servo step
@@ -141,7 +146,9 @@ def run_loop(
     f = sense(T)
     if f is None:
         return out
-    motions = [SE3.Trans(np.asarray(active_step_mm, float) * 1e-3)] if active_step_mm is not None else []
+    first = out.observations[-1]
+    active = resolve_active_step(active_step_mm, first.corners_px, first.image_size)
+    motions = [SE3.Trans(active * 1e-3)] if active is not None else []
     for k in range(max_steps + len(motions)):
         if k >= len(motions):  # a servo step
             try:
@@ -200,7 +207,7 @@ def run_feature_loop(
     T_initial: SE3,
     estimator: DepthEstimator | None = None,
     max_steps: int = 100,
-    active_step_mm=PAPER_ACTIVE_STEP_MM,
+    active_step_mm=AUTO,
     camera: Camera | None = None,
     noise_px: float = 0.0,
     rng: np.random.Generator | None = None,

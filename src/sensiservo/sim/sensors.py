@@ -34,7 +34,8 @@ class Observation:
     features: FeatureSet | None
     reason: str | None = None
     min_border_px: float = float("inf")  # smallest distance of a true corner to the image border
-    corners_px: np.ndarray | None = None
+    corners_px: np.ndarray | None = None  # the measured corners (px)
+    image_size: tuple[int, int] | None = None  # (width, height) px of the frame they were measured in
 
 
 class Sensor(Protocol):
@@ -90,4 +91,4 @@ class ExactSensor:
         if self.noise_px > 0:
             uv = uv + self.rng.normal(0.0, self.noise_px, uv.shape)
         cam = self.believed or self.camera
-        return Observation(FeatureSet.from_corners(cam.normalize(uv), areas=target.areas), None, border, uv)
+        return Observation(FeatureSet.from_corners(cam.normalize(uv), areas=target.areas), None, border, uv, (self.camera.width, self.camera.height))
