@@ -262,7 +262,7 @@ def test_paper_setup_desired_pose(setup):
     T_tc = setup.camera_in_target(robot.fkine(q_d))
     assert_pose_close(T_tc, SE3.Trans(0, 0, -0.48), 1e-6, 1e-6)
     z_cam = (robot.fkine(q_d) * T_ec).R[:, 2]
-    assert z_cam[2] < -0.99  # optical axis points down at the board
+    assert z_cam[1] > 0.99  # optical axis points sideways (+y) at the board on the wall
     # the hand-eye default: optical axis along tool z, offset 60 mm (x) and 80 mm (z)
     np.testing.assert_allclose(T_ec.t, [0.06, 0, 0.08])
     assert np.degrees(np.arccos(T_ec.R[2, 2])) < 5
@@ -276,18 +276,74 @@ def envelope_offsets(rng, n):
 
 
 @pytest.mark.parametrize("qlim", ["default", "B_alt"])
-def test_paper_setup_envelope_reachable(rng, qlim):
-    """20 random initial camera poses (and the envelope's vertices) are reachable, on the desired
-    configuration's IK branch, inside the limits -- with either reading of the B range."""
+def test_default_setup_reachable(rng, qlim):
+    """The usual cases are reachable with the default board placement, under either reading of
+    the B range: desired poses 300-1000 mm from the board at any rotation about the optical axis,
+    and from each the initial-pose envelope (+/-100 mm lateral, 100-350 mm back, +/-15 deg: its 64
+    vertices at four rotations, random poses at the others) -- IK verified with the DH model's own
+    fkine, joints inside the limits with a margin, the wrist away from its singularity."""
     setup = paper_setup(robot=up6() if qlim == "default" else up6(qlim_deg=UP6_QLIM_DEG_B_ALT))
+    robot = setup.robot
+    lo, hi = robot.qlim
+    worst, n = np.inf, 0
+    for d in (300, 480, 650, 800, 1000):
+        for rz in range(-180, 180, 30):
+            T_d = SE3.Trans(0, 0, -d * 1e-3) * SE3.Rz(rz, "deg")
+            q_d = setup.reach(T_d)
+            offsets = envelope_offsets(rng, 0) if rz % 90 == 0 else envelope_offsets(rng, 6)[:6]
+            for T_tc, seed in [(T_d, None)] + [(offset_pose(T_d, o), q_d) for o in offsets]:
+                q = setup.reach(T_tc, seed=seed)
+                assert_pose_close(setup.camera_in_target(robot.fkine(q)), T_tc, 1e-6, 1e-6)
+                assert np.all((q >= lo) & (q <= hi))
+                assert abs(q[4]) > 30 * DEG
+                worst, n = min(worst, np.min(np.minimum(q - lo, hi - q))), n + 1
+    assert n == 5 * (4 * 65 + 8 * 7)
+    assert worst > 10 * DEG, np.degrees(worst)
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+@pytest.mark.parametrize("distance_mm", [300, 800, 1000])
+def test_optical_axis_rotation_path(setup, distance_mm, sign):
+    """Regression (issue 12): rotating the camera about its optical axis from 0 to 180 deg in
+    5 deg steps is executed with no refusal and no joint jump larger than the step implies (one
+    5 deg step moves no joint more than 10 deg); the wrist roll T goes on past +/-180 deg rather
+    than wrapping. Today's code could not reach 1000 mm from the board at all."""
     arm = setup.arm()
-    lo, hi = setup.robot.qlim
-    worst = np.inf
-    for o in envelope_offsets(rng, 20):
-        T_tc = offset_pose(setup.T_target_camera_desired, o)
-        q = arm.solve(setup.ee_pose_for_camera(T_tc), seed=setup.q_desired)  # one search, seeded: same branch
-        worst = min(worst, np.min(np.minimum(q - lo, hi - q)))
-        assert abs(q[4]) > 5 * DEG
-    assert worst > 10 * DEG
-    arm.move_to_pose(setup.ee_pose_for_camera(offset_pose(setup.T_target_camera_desired, [100, -100, -350, 15, -15, 15])))
-    assert arm.n_commands == 1
+    arm.move_to_pose(setup.ee_pose_for_camera(SE3.Trans(0, 0, -distance_mm * 1e-3)))
+    T0, q_prev, t_start = arm.camera_pose(setup.T_ec), arm.q, arm.q[5]
+    for k in range(36):
+        st = execute_camera_step(arm, setup.T_ec, SE3.Rz(sign * 5, "deg"))
+        assert_pose_close(st.executed, SE3.Rz(sign * 5, "deg"), 1e-6, 1e-6)
+        assert np.max(np.abs(arm.q - q_prev)) < 10 * DEG, (k, np.degrees(arm.q - q_prev))
+        q_prev = arm.q
+    assert_pose_close(arm.camera_pose(setup.T_ec), T0 * SE3.Rz(180, "deg"), 1e-5, 1e-5)
+    assert sign * (arm.q[5] - t_start) == pytest.approx(np.pi, abs=15 * DEG)  # the roll did the turn
+    assert arm.n_commands == 37
+
+
+def test_solve_takes_the_nearest_turn_of_the_wrist_roll(setup):
+    """T (+/-360 deg) has two joint values for one pose; the solution is the one nearest the seed."""
+    q = setup.q_desired.copy()
+    q[5] = 200 * DEG
+    T = setup.robot.fkine(q)
+    arm = setup.arm()
+    for seed_t, expect in ((150, 200), (-100, -160), (300, 200), (-300, -160)):
+        seed = q.copy()
+        seed[5] = seed_t * DEG
+        got = arm.solve(T, seed=seed)
+        assert np.degrees(got[5]) == pytest.approx(expect, abs=1e-6)
+        np.testing.assert_allclose(got[:5], q[:5], atol=1e-6)
+
+
+def test_point_to_point_picks_the_smallest_motion(setup, rng):
+    """Point-to-point solves (random restarts allowed) never move farther than one plain
+    roboticstoolbox LM search from the same seed (DHRobot.ikine_LM, a separate implementation)."""
+    robot = setup.robot
+    arm = setup.arm()
+    for q_goal in random_q(rng, robot, 15, margin_deg=20, min_b_deg=20):
+        T = robot.fkine(q_goal)
+        ref = robot.ikine_LM(T, q0=setup.q_desired, ilimit=100, slimit=1, tol=1e-18, joint_limits=False)
+        q = arm.solve(T, seed=setup.q_desired, restarts=20)
+        assert_pose_close(robot.fkine(q), T, 1e-6, 1e-6)
+        if ref.success and np.all((ref.q >= robot.qlim[0]) & (ref.q <= robot.qlim[1])):
+            assert np.max(np.abs(q - setup.q_desired)) <= np.max(np.abs(ref.q - setup.q_desired)) + 1e-6

@@ -39,6 +39,7 @@ def run(
 
     try:
         sc = load_scenario(scenario)
+        sc.check_reach()  # before any run: an unreachable desired or initial pose exits 2
     except ScenarioError as e:
         _fail(str(e))
     methods = PAPER_METHODS if method == "all" else tuple(m.strip() for m in method.split(","))

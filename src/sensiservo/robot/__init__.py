@@ -21,7 +21,7 @@ from .arm import (
 from .up6 import (
     DEFAULT_T_EC,
     PAPER_DESIRED_DISTANCE,
-    PAPER_T_BASE_TARGET,
+    DEFAULT_T_BASE_TARGET,
     UP6_DH,
     UP6_QLIM_DEG,
     UP6_QLIM_DEG_B_ALT,
@@ -45,7 +45,7 @@ __all__ = [
     "pose_error",
     "DEFAULT_T_EC",
     "PAPER_DESIRED_DISTANCE",
-    "PAPER_T_BASE_TARGET",
+    "DEFAULT_T_BASE_TARGET",
     "UP6_DH",
     "UP6_QLIM_DEG",
     "UP6_QLIM_DEG_B_ALT",

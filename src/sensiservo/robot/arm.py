@@ -14,6 +14,7 @@ nothing is clipped.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,16 +96,18 @@ class PoseNoise:
         return SE3.Rt(SO3.Exp(w).R, t)
 
 
+_ETS: "weakref.WeakKeyDictionary[rtb.DHRobot, rtb.ETS]" = weakref.WeakKeyDictionary()
+
+
 class PoseCommandArm:
     """Joint state plus a pose-command interface (the controller accepts flange poses only).
 
-    ``command_pose(T)`` solves IK by Levenberg-Marquardt seeded from the current joints (one
-    search, so the solution stays on the current branch), verifies it with ``fkine`` to
-    ``tol_m`` / ``tol_rad``, checks the joint limits and that no joint moves more than
-    ``max_joint_step_deg``, then moves. With ``noise`` the executed pose is the command times a
-    random repeatability error (``rng``); the joints are those of the executed pose, and
-    :attr:`measured_pose` (what the controller reports, ``fkine(q)``) differs from
-    :attr:`commanded_pose`.
+    ``command_pose(T)`` solves IK (:meth:`solve`: the solution nearest the current joints),
+    verifies it with ``fkine`` to ``tol_m`` / ``tol_rad``, checks the joint limits and that no
+    joint moves more than ``max_joint_step_deg``, then moves. With ``noise`` the executed pose is
+    the command times a random repeatability error (``rng``); the joints are those of the
+    executed pose, and :attr:`measured_pose` (what the controller reports, ``fkine(q)``)
+    differs from :attr:`commanded_pose`.
     """
 
     def __init__(
@@ -125,9 +128,11 @@ class PoseCommandArm:
         if not (max_joint_step_deg > 0):
             raise ValueError("max_joint_step_deg must be > 0")
         self.robot = robot
-        # roboticstoolbox rebuilds the ETS (deep-copying the links) inside every DHRobot.ikine_LM /
-        # fkine call; solving on one cached ETS gives the same numbers ~3x faster (~0.3 ms per IK)
-        self._ets = robot.ets()
+        # roboticstoolbox rebuilds the ETS (deep-copying the links, ~1 ms) inside every DHRobot
+        # call; solving on one cached ETS per model with the compiled ik_LM is ~20x faster than
+        # DHRobot.ikine_LM
+        self._ets = _ETS.get(robot) or _ETS.setdefault(robot, robot.ets())
+        self._lo, self._hi = np.asarray(robot.qlim[0], float), np.asarray(robot.qlim[1], float)
         self.max_joint_step = float(np.radians(max_joint_step_deg))
         self.noise = noise or PoseNoise()
         self.rng = rng if rng is not None else np.random.default_rng(0)
@@ -157,42 +162,92 @@ class PoseCommandArm:
 
     # -- IK ----------------------------------------------------------------------------------
     def _check_limits(self, q: np.ndarray, what: str) -> None:
-        lo, hi = self.robot.qlim
-        bad = np.flatnonzero((q < lo) | (q > hi))
+        bad = np.flatnonzero((q < self._lo) | (q > self._hi))
         if bad.size:
+            lo, hi = self._lo, self._hi
             detail = ", ".join(f"joint {i + 1}: {np.degrees(q[i]):.2f} deg not in [{np.degrees(lo[i]):.1f}, {np.degrees(hi[i]):.1f}]" for i in bad)
             raise JointLimitError(f"{what} violate the joint limits ({detail})")
 
-    def solve(self, T_base_ee: SE3, seed=None, max_searches: int = 1, rng_seed: int = 0) -> np.ndarray:
-        """Joints reaching ``T_base_ee`` (verified), within the limits; does not move.
+    def _nearest_turn(self, q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """Each joint's 2 pi k equivalent nearest ``ref`` inside the limits (nearest overall if
+        none is inside). LM does not wrap, but a long search can end a turn away; and a wrist
+        roll of +/-360 deg has two equivalents inside its range, of which only the nearer one
+        is continuous."""
+        k = np.arange(-2, 3)[:, None]
+        cand = q + 2 * np.pi * k  # (5, n)
+        inside = (cand >= self._lo) & (cand <= self._hi)
+        dist = np.abs(cand - ref) + np.where(inside, 0.0, 100.0)
+        return cand[np.argmin(dist, axis=0), np.arange(q.size)]
 
-        ``seed`` defaults to the current joints. ``max_searches > 1`` adds random restarts
-        (within the limits) when the seeded search fails -- for point-to-point positioning
-        only, since a restart may land on another IK branch."""
+    def _lm(self, T: SE3, q0: np.ndarray) -> np.ndarray | None:
+        """One roboticstoolbox LM search from ``q0``; the joints if they reach ``T`` to tolerance."""
+        sol = self._ets.ik_LM(T.A, q0=q0, ilimit=self.ilimit, slimit=1, tol=1e-24, joint_limits=False)
+        q = np.asarray(sol.q, dtype=float)
+        dt, dr = pose_error(self._ets.fkine(q), T)
+        return q if (dt <= self.tol_m and dr <= self.tol_rad) else None
+
+    def _track(self, T: SE3, q0: np.ndarray) -> np.ndarray | None:
+        """Follow the straight Cartesian path from ``fkine(q0)`` to ``T`` in pieces of at most
+        20 mm / 5 deg, one LM search per piece seeded with the previous solution: the solution
+        continuous with ``q0`` when a single search converges to another branch."""
+        T0 = self._ets.fkine(q0)
+        dt, dr = pose_error(T0, T)
+        n = int(np.clip(np.ceil(max(dt / 0.02, dr / np.radians(5.0))), 2, 64))
+        q = q0
+        for s in np.arange(1, n + 1) / n:
+            q = self._lm(T if s == 1 else T0.interp(T, s), q)
+            if q is None:
+                return None
+        return q
+
+    def _implied_motion(self, q: np.ndarray, T: SE3) -> float:
+        """Largest joint motion a first-order (Jacobian) step from ``q`` to ``T`` implies (rad)."""
+        T0 = self._ets.fkine(q)
+        w = SO3(T.R @ T0.R.T).log(twist=True)
+        dq = np.linalg.lstsq(self._ets.jacob0(q), np.concatenate([T.t - T0.t, w]), rcond=None)[0]
+        return float(np.max(np.abs(dq)))
+
+    def solve(self, T_base_ee: SE3, seed=None, restarts: int = 0, rng_seed: int = 0) -> np.ndarray:
+        """The joints reaching ``T_base_ee`` (verified) inside the limits that are nearest ``seed``
+        (default: the current joints; nearest = smallest largest-joint motion). Does not move.
+
+        Candidates, all found by roboticstoolbox's LM: one search seeded with ``seed`` (accepted
+        at once when it is inside the limits and its motion is within twice what the Jacobian
+        step implies, plus 0.1 deg -- the same branch); otherwise also the Cartesian path tracked from ``seed`` in small
+        pieces (:meth:`_track`). ``restarts > 0`` (point-to-point positioning) adds the
+        flipped wrist of ``seed`` and ``restarts`` random starts within the limits. Every
+        joint is taken at its 2 pi k equivalent nearest ``seed`` (the wrist roll uses its
+        whole +/-360 deg range; nothing wraps). Raises :class:`UnreachablePose` if no
+        candidate reaches the pose, :class:`JointLimitError` if those that do violate a limit."""
         seed = self._q if seed is None else np.asarray(seed, dtype=float)
-        starts = [seed]
-        if max_searches > 1:
-            lo, hi = self.robot.qlim
-            starts += list(np.random.default_rng(rng_seed).uniform(lo, hi, (max_searches - 1, self.robot.n)))
-        limit_err = None
-        for q0 in starts:
-            sol = self._ets.ikine_LM(T_base_ee, q0=q0, ilimit=self.ilimit, slimit=1, tol=1e-18, joint_limits=False)
-            q = np.asarray(sol.q, dtype=float)
-            dt, dr = pose_error(self._ets.fkine(q), T_base_ee)
-            if not (dt <= self.tol_m and dr <= self.tol_rad):
-                continue
-            try:
-                self._check_limits(q, "IK solution")
-            except JointLimitError as e:
-                limit_err = e
-                continue
-            return q
-        if limit_err is not None:
-            raise limit_err
+        found: list[np.ndarray] = []
+
+        def add(q) -> float | None:
+            """Record a solution; its motion from the seed if it is inside the limits."""
+            if q is None:
+                return None
+            found.append(self._nearest_turn(q, seed))
+            inside = np.all((found[-1] >= self._lo) & (found[-1] <= self._hi))
+            return float(np.max(np.abs(found[-1] - seed))) if inside else None
+
+        motion = add(self._lm(T_base_ee, seed))
+        if motion is None or motion > 2 * self._implied_motion(seed, T_base_ee) + np.radians(0.1):
+            add(self._track(T_base_ee, seed))
+            if restarts > 0:
+                flip = seed + np.array([0, 0, 0, np.pi, 0, np.pi])
+                flip[4] = -seed[4]
+                starts = [flip, *np.random.default_rng(rng_seed).uniform(self._lo, self._hi, (restarts, self.robot.n))]
+                for q0 in starts:
+                    add(self._lm(T_base_ee, q0))
+        ok = [q for q in found if np.all((q >= self._lo) & (q <= self._hi))]
+        if ok:
+            return min(ok, key=lambda q: (np.max(np.abs(q - seed)), np.linalg.norm(q - seed)))
+        if found:
+            self._check_limits(min(found, key=lambda q: np.max(np.abs(q - seed))), "IK solution joints")
         t = T_base_ee.t
         raise UnreachablePose(
             f"no IK solution reaches the pose (t = {np.round(t * 1e3, 1).tolist()} mm) to {self.tol_m:g} m / {self.tol_rad:g} rad "
-            f"from {'the current joints' if max_searches == 1 else f'{max_searches} starts'}"
+            f"from {'the current joints' if restarts == 0 else f'{restarts + 2} starts'}: out of reach"
         )
 
     # -- motion --------------------------------------------------------------------------------
@@ -214,10 +269,11 @@ class PoseCommandArm:
             raise JointStepError(f"joint {i + 1} would move {np.degrees(step[i]):.1f} deg in one command (max {np.degrees(self.max_joint_step):.1f})")
         return self._execute(T_base_ee, q_cmd)
 
-    def move_to_pose(self, T_base_ee: SE3, max_searches: int = 20) -> SE3:
+    def move_to_pose(self, T_base_ee: SE3, restarts: int = 20) -> SE3:
         """Point-to-point positioning (like a joint move to a taught point): no joint-step check,
-        random IK restarts allowed if the seeded search fails. Limits and reachability still apply."""
-        return self._execute(T_base_ee, self.solve(T_base_ee, max_searches=max_searches))
+        the wrist flip and random IK starts are candidates too (the nearest solution wins).
+        Limits and reachability still apply."""
+        return self._execute(T_base_ee, self.solve(T_base_ee, restarts=restarts))
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
 """The Yaskawa Motoman UP6 as a standard-DH ``roboticstoolbox`` model, the default hand-eye
-transform and the paper's setup (board pose in the robot base frame, desired joints).
+transform and the default setup of the paper's experiment (board pose in the robot base frame,
+nominal desired joints).
 
 Sources and uncertainty (docs/robot.md has the full discussion):
 
@@ -42,7 +43,7 @@ __all__ = [
     "UP6_REACH_MM",
     "up6",
     "DEFAULT_T_EC",
-    "PAPER_T_BASE_TARGET",
+    "DEFAULT_T_BASE_TARGET",
     "PAPER_DESIRED_DISTANCE",
     "PaperSetup",
     "paper_setup",
@@ -83,17 +84,24 @@ def up6(d4: float = UP6_DH[3][0], qlim_deg=UP6_QLIM_DEG) -> rtb.DHRobot:
 # (2 deg about x, then -1.5 deg about y, then 3 deg about z, intrinsic).
 DEFAULT_T_EC = SE3.Trans(0.060, 0.0, 0.080) * SE3.Rx(2.0, "deg") * SE3.Ry(-1.5, "deg") * SE3.Rz(3.0, "deg")
 
-# The board (target frame of sim.scene: origin at the rectangle centre, z into the board) lies
-# flat on the robot's mounting plane, centred 850 mm in front of the S axis; target x = base x
-# (forward), target y = -base y, target z = -base z (down into the table). A camera at
-# SE3.Trans(0, 0, -0.48) in the target frame looks straight down at it from 480 mm.
-PAPER_T_BASE_TARGET = SE3.Trans(0.850, 0.0, 0.0) * SE3.Rx(np.pi)
+# The board (target frame of sim.scene: origin at the rectangle centre, z into the board) hangs
+# upright on a wall 1100 mm to the robot's left (+y of the base), its centre 700 mm in front of
+# the S axis and 200 mm above the base plane; target x = base x, target y = -base z (down),
+# target z = +base y (into the wall). The camera looks sideways at it. Why sideways and not
+# down at a board on the floor (docs/robot.md, "Board placement"): along a column of camera
+# poses 300-1350 mm from the board the wrist pitch B of a looking-down arm sweeps ~100 deg and
+# leaves its range or meets the wrist singularity; looking sideways it stays within 51-121 deg.
+DEFAULT_T_BASE_TARGET = SE3.Trans(0.70, 1.10, 0.20) * SE3.Rx(-np.pi / 2)
 PAPER_DESIRED_DISTANCE = 0.48
-_Q_SEED_DEG = (0.0, 10.0, -40.0, 0.0, 40.0, 0.0)  # comfortable seed for the desired configuration
+# comfortable seed for the nominal desired configuration: B > 0, so the setup holds under both
+# readings of the B range; T = -90 deg leaves +/-270 deg of wrist roll
+_Q_SEED_DEG = (35.0, 49.0, -37.0, 127.0, 86.0, -90.0)
 
 
 class PaperSetup(NamedTuple):
-    """``(robot, T_ec, T_base_target, q_desired)``; unpacks like a tuple."""
+    """``(robot, T_ec, T_base_target, q_desired)``; unpacks like a tuple. ``q_desired``: the
+    nominal configuration, camera :attr:`T_target_camera_desired` (480 mm in front of the
+    board centre), from which point-to-point solves (:meth:`reach`) are seeded."""
 
     robot: rtb.DHRobot
     T_ec: SE3
@@ -116,15 +124,23 @@ class PaperSetup(NamedTuple):
         """A :class:`PoseCommandArm` at ``q`` (default ``q_desired``); ``kwargs`` go to it."""
         return PoseCommandArm(self.robot, self.q_desired if q is None else q, **kwargs)
 
+    def reach(self, T_tc: SE3, seed=None, restarts: int = 20) -> np.ndarray:
+        """The joints, inside the limits, that put the camera at ``T_tc`` (target frame) and are
+        nearest ``seed`` (default ``q_desired``): point-to-point, as :meth:`PoseCommandArm.move_to_pose`
+        solves. Raises :class:`~.arm.UnreachablePose` or :class:`~.arm.JointLimitError`."""
+        return self.arm().solve(self.ee_pose_for_camera(T_tc), seed=seed, restarts=restarts)
+
 
 def paper_setup(robot: rtb.DHRobot | None = None, T_ec: SE3 | None = None, T_base_target: SE3 | None = None) -> PaperSetup:
-    """The default setup: UP6, :data:`DEFAULT_T_EC`, :data:`PAPER_T_BASE_TARGET`, and the joints
-    that put the camera at ``SE3.Trans(0, 0, -0.48)`` in the target frame (solved by IK from a
-    fixed comfortable seed, so deterministic; about (0, 9, -38, -3, 41, -1) deg)."""
+    """The default setup: UP6, :data:`DEFAULT_T_EC`, :data:`DEFAULT_T_BASE_TARGET` (or the given
+    ones), and the joints that put the camera at ``SE3.Trans(0, 0, -0.48)`` in the target frame,
+    nearest a fixed comfortable seed (deterministic; about (35, 49, -37, 127, 86, -90) deg for
+    the default placement). Raises :class:`~.arm.PoseCommandError` if a given placement puts
+    that pose out of reach."""
     robot = robot if robot is not None else up6()
     T_ec = T_ec if T_ec is not None else DEFAULT_T_EC
-    T_bt = T_base_target if T_base_target is not None else PAPER_T_BASE_TARGET
+    T_bt = T_base_target if T_base_target is not None else DEFAULT_T_BASE_TARGET
     arm = PoseCommandArm(robot, np.radians(_Q_SEED_DEG))
     T_be = T_bt * SE3.Trans(0.0, 0.0, -PAPER_DESIRED_DISTANCE) * T_ec.inv()
-    q_desired = arm.solve(T_be, max_searches=1)
+    q_desired = arm.solve(T_be, restarts=20)
     return PaperSetup(robot, T_ec, T_bt, q_desired)

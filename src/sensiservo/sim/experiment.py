@@ -80,11 +80,9 @@ def run_method(method: str, sc: Scenario, features_only: bool = True, seed: int 
 
         sensor = ImageSensor(cam, sc.render.settings(), rng, believed)
     if arm:
-        from ..robot import PoseNoise
         from .arm_mover import ArmMover
 
-        noise = PoseNoise.up6() if sc.robot.pose_noise else None
-        mover = ArmMover(noise=noise, rng=rng, hand_eye_error=sc.hand_eye_error(), max_joint_step_deg=sc.robot.max_joint_step_deg)
+        mover = ArmMover.for_scenario(sc, rng)
         T_ec, T_bt = mover.setup.T_ec, mover.setup.T_base_target
     else:
         mover, T_ec, T_bt = IdealMover(sc.hand_eye_error()), SE3(), None

@@ -10,12 +10,15 @@ The field names are a contract (see the README)::
     [initial]  offset_mm_deg = [dx, dy, dz, rx, ry, rz]
     [servo]    lambda_w_tc, lambda_v_tc, thresholds = "paper" | "tight", max_steps, depth = "triangulation" | "paper", depth_scale
     [errors]   focal_pct, principal_point_px = [du, dv], hand_eye_mm = [x, y, z], hand_eye_deg = [rx, ry, rz]
-    [robot]    pose_noise = true | false, max_joint_step_deg      (additions to the contract)
+    [robot]    pose_noise = true | false, max_joint_step_deg, board_pose_mm_deg = [x, y, z, rx, ry, rz],
+               hand_eye_pose_mm_deg = [x, y, z, rx, ry, rz]      (additions to the contract)
     [render]   blur_px, noise_gray, gradient, clutter = true | false
 
-``pose_mm_deg`` and ``offset_mm_deg`` are translations in mm and rotation vectors in degrees;
-the desired pose is the camera frame in the target frame, the initial offset is the initial
-camera pose in the desired camera frame.
+``pose_mm_deg``, ``offset_mm_deg`` and the ``[robot]`` poses are translations in mm and rotation
+vectors in degrees; the desired pose is the camera frame in the target frame, the initial offset
+is the initial camera pose in the desired camera frame, ``board_pose_mm_deg`` the target frame
+in the robot base frame, ``hand_eye_pose_mm_deg`` the camera frame in the flange frame.
+:meth:`Scenario.check_reach` checks that the arm reaches the desired and initial poses.
 """
 
 from __future__ import annotations
@@ -117,9 +120,33 @@ class RenderCfg(_Section):
         return RenderSettings(blur_px=self.blur_px, noise_gray=self.noise_gray, gradient=self.gradient, clutter=self.clutter)
 
 
+def _pose_check(v, what: str, max_mm: float):
+    """A ``[x, y, z (mm), rx, ry, rz (deg, rotation vector)]`` field: finite, in range."""
+    if v is not None and not (all(np.isfinite(v)) and all(abs(x) <= max_mm for x in v[:3]) and all(abs(x) <= 360 for x in v[3:])):
+        raise ValueError(f"{what}: position (first three, mm) must be within [-{max_mm:g}, {max_mm:g}], rotation vector (last three, deg) within [-360, 360]")
+    return v
+
+
 class RobotCfg(_Section):
+    """The UP6 (``sensiservo run``'s default mover, docs/robot.md)."""
+
     pose_noise: bool = Field(True, description="UP6 pose repeatability noise (+/-0.08 mm as 3 sigma)")
     max_joint_step_deg: float = Field(30.0, gt=0, le=360, description="largest joint motion one command may ask")
+    board_pose_mm_deg: Vec6 = Field(
+        [700.0, 1100.0, 200.0, -90.0, 0.0, 0.0],
+        description="the target frame (board centre, z into the board) in the robot base frame; default: upright on a wall 1100 mm to the robot's left",
+    )
+    hand_eye_pose_mm_deg: Vec6 | None = Field(None, description="the camera frame in the flange frame; default: sensiservo.robot.DEFAULT_T_EC")
+
+    @field_validator("board_pose_mm_deg")
+    @classmethod
+    def _board(cls, v):
+        return _pose_check(v, "board pose", 3000.0)
+
+    @field_validator("hand_eye_pose_mm_deg")
+    @classmethod
+    def _hand_eye(cls, v):
+        return _pose_check(v, "hand-eye pose", 500.0)
 
 
 class Scenario(_Section):
@@ -167,6 +194,29 @@ class Scenario(_Section):
 
     def thresholds(self) -> Thresholds:
         return Thresholds.preset(self.servo.thresholds, fx=self.believed_camera().fx)
+
+    def check_reach(self) -> None:
+        """Raise :class:`ScenarioError` unless the arm (``[robot]``) reaches the desired pose and,
+        from there, the initial pose, inside its joint limits -- the joints
+        :meth:`~sensiservo.sim.arm_mover.ArmMover.start` moves to."""
+        from ..robot import JointLimitError, PoseCommandError
+        from .arm_mover import arm_setup
+
+        def fail(what: str, T: SE3, e: PoseCommandError):
+            why = "joint limit" if isinstance(e, JointLimitError) else "out of reach"
+            where = f"camera at {np.round(T.t * 1e3, 1).tolist()} mm in the target frame"
+            raise ScenarioError(f"{what} pose: the arm cannot reach it ({why}; {where}; board at {self.robot.board_pose_mm_deg} mm/deg in the robot base): {e}")
+
+        try:
+            setup = arm_setup(self.robot.board_pose_mm_deg, self.robot.hand_eye_pose_mm_deg)
+        except PoseCommandError as e:
+            fail("nominal desired", SE3.Trans(0, 0, -0.48), e)
+        q = None
+        for what, T in (("desired", self.desired_pose()), ("initial", self.initial_pose())):
+            try:
+                q = setup.reach(T, seed=q)
+            except PoseCommandError as e:
+                fail(what, T, e)
 
     def check_views(self, margin_px: float = 0.0) -> None:
         """Raise :class:`ScenarioError` unless the whole target is in view at the desired and initial poses."""
