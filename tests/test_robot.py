@@ -302,12 +302,14 @@ def test_default_setup_reachable(rng, qlim):
 
 
 @pytest.mark.parametrize("sign", [1, -1])
-@pytest.mark.parametrize("distance_mm", [300, 800, 1000])
+@pytest.mark.parametrize("distance_mm", [300, 800, 1000, 1250, 1350])
 def test_optical_axis_rotation_path(setup, distance_mm, sign):
     """Regression (issue 12): rotating the camera about its optical axis from 0 to 180 deg in
     5 deg steps is executed with no refusal and no joint jump larger than the step implies (one
     5 deg step moves no joint more than 10 deg); the wrist roll T goes on past +/-180 deg rather
-    than wrapping. Today's code could not reach 1000 mm from the board at all."""
+    than wrapping. From 300 mm to 1350 mm (the desired 1000 mm plus the envelope's 350 mm back).
+    With the board flat in front of the robot (before issue 12), the 26th step at 1250 mm was
+    refused ("no IK solution reaches the pose"; B near its limit) and 1350 mm was out of reach."""
     arm = setup.arm()
     arm.move_to_pose(setup.ee_pose_for_camera(SE3.Trans(0, 0, -distance_mm * 1e-3)))
     T0, q_prev, t_start = arm.camera_pose(setup.T_ec), arm.q, arm.q[5]
@@ -347,3 +349,55 @@ def test_point_to_point_picks_the_smallest_motion(setup, rng):
         assert_pose_close(robot.fkine(q), T, 1e-6, 1e-6)
         if ref.success and np.all((ref.q >= robot.qlim[0]) & (ref.q <= robot.qlim[1])):
             assert np.max(np.abs(q - setup.q_desired)) <= np.max(np.abs(ref.q - setup.q_desired)) + 1e-6
+
+
+# -- the arm as the loop's mover --------------------------------------------------------------
+
+
+def test_mover_retries_a_refused_step_at_a_smaller_scale(setup):
+    """A 10 deg optical-axis step the joint-step limit (8 deg) refuses is made at half scale; the
+    motion reported is the one made (the camera's pose change in the target frame, exact arm)."""
+    from sensiservo.sim.arm_mover import ArmMover
+    from sensiservo.sim.loop import MotionRefused
+
+    mover = ArmMover(setup, max_joint_step_deg=8.0)
+    T0 = mover.start(SE3.Trans(0.01, -0.02, -0.7))
+    T1, executed = mover.move(T0, SE3.Rz(10, "deg"))
+    assert_pose_close(executed, T0.inv() * T1, 1e-9, 1e-9)
+    assert_pose_close(executed, SE3.Rz(5, "deg"), 1e-6, 1e-6)
+    T2, executed = mover.move(T1, SE3.Rz(6, "deg"))  # allowed at full scale
+    assert_pose_close(executed, SE3.Rz(6, "deg"), 1e-6, 1e-6)
+    with pytest.raises(MotionRefused, match="also refused at 1/2, 1/4, 1/8"):
+        mover.move(T2, SE3.Trans(0, 0, 3.0))  # 3 m away: out of reach at every scale
+    assert_pose_close(mover.setup.camera_in_target(mover.arm.measured_pose), T2, 1e-9, 1e-9)
+
+
+def test_mover_starts_at_the_desired_configuration(setup):
+    """With ``T_desired`` the arm stands at the joints of the desired pose (nearest the nominal
+    ones) before the joint move to the initial pose; an unreachable desired pose is refused as such."""
+    from sensiservo.sim.arm_mover import ArmMover
+    from sensiservo.sim.loop import MotionRefused
+
+    T_d = SE3.Trans(0.02, 0, -0.9) * SE3.Rz(150, "deg")
+    mover = ArmMover(setup, T_desired=T_d)
+    mover.start(T_d * SE3.Trans(0, 0, -0.2))
+    q_d = setup.reach(T_d)
+    assert_pose_close(setup.camera_in_target(setup.robot.fkine(q_d)), T_d, 1e-6, 1e-6)
+    assert np.max(np.abs(mover.arm.q - q_d)) < 40 * DEG  # the initial pose on the desired pose's branch
+    with pytest.raises(MotionRefused, match="desired pose"):
+        ArmMover(setup, T_desired=SE3.Trans(0, 0, -3.0)).start(SE3.Trans(0, 0, -0.6))
+
+
+@pytest.mark.parametrize("rz", [0, 90, 180])
+def test_far_desired_pose_servoes_with_the_arm(rz):
+    """Regression (issue 12): desired pose 1000 mm from the board, at 0/90/180 deg about the
+    optical axis, the paper's initial offset (300 mm back): every method converges with the arm.
+    With the board flat in front of the robot the initial pose was out of reach, found only
+    when the run started."""
+    from sensiservo.sim.experiment import PAPER_METHODS, run_method
+    from sensiservo.sim.scenario import Scenario
+
+    sc = Scenario.model_validate({"desired": {"distance_mm": 1000, "pose_mm_deg": [0, 0, -1000, 0, 0, rz]}, "initial": {"offset_mm_deg": [40, 30, -300, 6, -8, 15]}})
+    for m in PAPER_METHODS:
+        res = run_method(m, sc).result
+        assert res.converged, (m, res.reason)
