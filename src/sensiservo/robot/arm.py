@@ -53,10 +53,21 @@ class JointStepError(PoseCommandError):
 
 def pose_error(T_a: SE3, T_b: SE3) -> tuple[float, float]:
     """(translation distance (m), rotation angle (rad)) between two poses."""
-    R = T_a.R.T @ T_b.R
-    s = 0.5 * np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    c = 0.5 * (np.trace(R) - 1.0)
-    return float(np.linalg.norm(T_b.t - T_a.t)), float(np.arctan2(s, c))
+    return _pose_error(T_a.A, T_b.A)
+
+
+def _rotvec(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis times angle) of a rotation matrix; its norm is accurate at any angle,
+    its axis loses accuracy near pi (where only the Jacobian prediction uses it)."""
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = float(np.linalg.norm(v))
+    th = np.arctan2(s, 0.5 * (np.trace(R) - 1.0))
+    return v * (th / s) if s > 1e-15 else v
+
+
+def _pose_error(A: np.ndarray, B: np.ndarray) -> tuple[float, float]:
+    """:func:`pose_error` of two 4x4 arrays (the IK's inner loop avoids SE3 objects)."""
+    return float(np.linalg.norm(B[:3, 3] - A[:3, 3])), float(np.linalg.norm(_rotvec(A[:3, :3].T @ B[:3, :3])))
 
 
 def camera_motion_to_ee(M_c: SE3, T_ec: SE3) -> SE3:
@@ -173,38 +184,41 @@ class PoseCommandArm:
         none is inside). LM does not wrap, but a long search can end a turn away; and a wrist
         roll of +/-360 deg has two equivalents inside its range, of which only the nearer one
         is continuous."""
+        if np.all((np.abs(q - ref) <= np.pi) & (q >= self._lo) & (q <= self._hi)):
+            return q  # already the nearest, and inside (the common case)
         k = np.arange(-2, 3)[:, None]
         cand = q + 2 * np.pi * k  # (5, n)
         inside = (cand >= self._lo) & (cand <= self._hi)
         dist = np.abs(cand - ref) + np.where(inside, 0.0, 100.0)
         return cand[np.argmin(dist, axis=0), np.arange(q.size)]
 
-    def _lm(self, T: SE3, q0: np.ndarray) -> np.ndarray | None:
-        """One roboticstoolbox LM search from ``q0``; the joints if they reach ``T`` to tolerance."""
-        sol = self._ets.ik_LM(T.A, q0=q0, ilimit=self.ilimit, slimit=1, tol=1e-24, joint_limits=False)
+    def _lm(self, A: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
+        """One roboticstoolbox LM search from ``q0`` (compiled ``ETS.ik_LM``); the joints if
+        they reach the pose ``A`` (4x4) to tolerance."""
+        sol = self._ets.ik_LM(A, q0=q0, ilimit=self.ilimit, slimit=1, tol=1e-24, joint_limits=False)
         q = np.asarray(sol.q, dtype=float)
-        dt, dr = pose_error(self._ets.fkine(q), T)
+        dt, dr = _pose_error(self._ets.eval(q), A)
         return q if (dt <= self.tol_m and dr <= self.tol_rad) else None
 
-    def _track(self, T: SE3, q0: np.ndarray) -> np.ndarray | None:
-        """Follow the straight Cartesian path from ``fkine(q0)`` to ``T`` in pieces of at most
+    def _track(self, A: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
+        """Follow the straight Cartesian path from ``fkine(q0)`` to ``A`` in pieces of at most
         20 mm / 5 deg, one LM search per piece seeded with the previous solution: the solution
         continuous with ``q0`` when a single search converges to another branch."""
-        T0 = self._ets.fkine(q0)
-        dt, dr = pose_error(T0, T)
+        A0 = self._ets.eval(q0)
+        dt, dr = _pose_error(A0, A)
         n = int(np.clip(np.ceil(max(dt / 0.02, dr / np.radians(5.0))), 2, 64))
-        q = q0
+        T0, T1, q = SE3(A0, check=False), SE3(A, check=False), q0
         for s in np.arange(1, n + 1) / n:
-            q = self._lm(T if s == 1 else T0.interp(T, s), q)
+            q = self._lm(A if s == 1 else T0.interp(T1, s).A, q)
             if q is None:
                 return None
         return q
 
-    def _implied_motion(self, q: np.ndarray, T: SE3) -> float:
-        """Largest joint motion a first-order (Jacobian) step from ``q`` to ``T`` implies (rad)."""
-        T0 = self._ets.fkine(q)
-        w = SO3(T.R @ T0.R.T).log(twist=True)
-        dq = np.linalg.lstsq(self._ets.jacob0(q), np.concatenate([T.t - T0.t, w]), rcond=None)[0]
+    def _implied_motion(self, q: np.ndarray, A: np.ndarray) -> float:
+        """Largest joint motion a first-order (Jacobian) step from ``q`` to ``A`` implies (rad)."""
+        A0 = self._ets.eval(q)
+        d = np.concatenate([A[:3, 3] - A0[:3, 3], _rotvec(A[:3, :3] @ A0[:3, :3].T)])
+        dq = np.linalg.lstsq(self._ets.jacob0(q), d, rcond=None)[0]
         return float(np.max(np.abs(dq)))
 
     def solve(self, T_base_ee: SE3, seed=None, restarts: int = 0, rng_seed: int = 0) -> np.ndarray:
@@ -220,6 +234,7 @@ class PoseCommandArm:
         whole +/-360 deg range; nothing wraps). Raises :class:`UnreachablePose` if no
         candidate reaches the pose, :class:`JointLimitError` if those that do violate a limit."""
         seed = self._q if seed is None else np.asarray(seed, dtype=float)
+        A = T_base_ee.A
         found: list[np.ndarray] = []
 
         def add(q) -> float | None:
@@ -230,15 +245,15 @@ class PoseCommandArm:
             inside = np.all((found[-1] >= self._lo) & (found[-1] <= self._hi))
             return float(np.max(np.abs(found[-1] - seed))) if inside else None
 
-        motion = add(self._lm(T_base_ee, seed))
-        if motion is None or motion > 2 * self._implied_motion(seed, T_base_ee) + np.radians(0.1):
-            add(self._track(T_base_ee, seed))
+        motion = add(self._lm(A, seed))
+        if motion is None or motion > 2 * self._implied_motion(seed, A) + np.radians(0.1):
+            add(self._track(A, seed))
             if restarts > 0:
                 flip = seed + np.array([0, 0, 0, np.pi, 0, np.pi])
                 flip[4] = -seed[4]
                 starts = [flip, *np.random.default_rng(rng_seed).uniform(self._lo, self._hi, (restarts, self.robot.n))]
                 for q0 in starts:
-                    add(self._lm(T_base_ee, q0))
+                    add(self._lm(A, q0))
         ok = [q for q in found if np.all((q >= self._lo) & (q <= self._hi))]
         if ok:
             return min(ok, key=lambda q: (np.max(np.abs(q - seed)), np.linalg.norm(q - seed)))
