@@ -43,8 +43,12 @@ def arm_setup(board_mm_deg=None, hand_eye_mm_deg=None) -> PaperSetup:
     :data:`~sensiservo.robot.DEFAULT_T_BASE_TARGET` / :data:`~sensiservo.robot.DEFAULT_T_EC`.
     Raises :class:`~sensiservo.robot.PoseCommandError` if the nominal desired pose (480 mm in
     front of the board centre) is out of the arm's reach."""
-    key = lambda p: None if p is None else tuple(float(v) for v in p)  # noqa: E731
-    return _setup(key(board_mm_deg), key(hand_eye_mm_deg))
+    return _setup(_key(board_mm_deg), _key(hand_eye_mm_deg))
+
+
+def _key(p) -> tuple | None:
+    """A hashable cache key for a pose list."""
+    return None if p is None else tuple(float(v) for v in p)
 
 
 class ArmMover:
