@@ -18,7 +18,9 @@ from scipy.stats import binomtest
 
 from sensiservo.report.campaign import summarize, wilson_interval
 from sensiservo.sim import campaign as cp
+from sensiservo.sim.campaign import engines
 from sensiservo.sim.scenario import Scenario
+from sensiservo.sim.scene import POSE_ERROR_KEYS
 
 CONTRACT = {"success_rate", "success_ci95", "steps_median", "steps_p90", "final_pos_err_mm_median", "final_rot_err_deg_median", "fov_loss_rate"}
 
@@ -104,7 +106,7 @@ def test_a_recorded_row_reproduces_its_run(tmp_path):
     )
     s = summary_row(run_method("ibvs", sc, seed=r["seed"]))
     assert (s["converged"], s["steps"], s["stop_reason"]) == (r["converged"], r["steps"], r["stop_reason"])
-    assert [s["final_error"][k] for k in cp.ERR_KEYS] == [r[f"err_{k}"] for k in cp.ERR_KEYS]
+    assert [s["final_error"][k] for k in POSE_ERROR_KEYS] == [r[f"err_{k}"] for k in POSE_ERROR_KEYS]
 
 
 # -- backends --------------------------------------------------------------------------------------
@@ -168,14 +170,14 @@ def test_dask_cluster_equals_local_pool(tmp_path, dask_cluster):
 def test_a_method_that_raises_is_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch):
     cfg = cp.CampaignConfig(trials=6, seed=1, mover="ideal")
     bad_seed = cp.make_trial(cfg, 2).seed
-    real = cp.run_method
+    real = engines.run_method
 
     def flaky(method, sc, **kw):
         if method == "ibvs" and sc.seed == bad_seed:
             raise RuntimeError("injected failure\nsecond line")
         return real(method, sc, **kw)
 
-    monkeypatch.setattr(cp, "run_method", flaky)
+    monkeypatch.setattr(engines, "run_method", flaky)
     rows = run_api(cfg, tmp_path / "c")
     assert len(rows) == 6 * 3
     bad = [r for r in rows if r["status"] != "ok"]

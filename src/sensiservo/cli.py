@@ -34,17 +34,14 @@ def run(
     quiet: bool = typer.Option(False, "--quiet", help="no progress and no table"),
 ) -> None:
     """Run the paper's experiment (§IV) in simulation: every method from the same initial pose."""
-    from .sim.experiment import METHODS, PAPER_METHODS, run_method, summary_row
-    from .sim.scenario import ScenarioError, load_scenario
+    from .sim.experiment import parse_methods, run_method, summary_row
+    from .sim.scenario import load_scenario
 
     try:
         sc = load_scenario(scenario)
-    except ScenarioError as e:
+        methods = parse_methods(method)
+    except ValueError as e:  # ScenarioError, or an unknown method
         _fail(str(e))
-    methods = PAPER_METHODS if method == "all" else tuple(m.strip() for m in method.split(","))
-    bad = [m for m in methods if m not in METHODS]
-    if bad:
-        _fail(f"unknown method {', '.join(bad)}; choose from {', '.join(METHODS)} or all")
     seed = sc.seed if seed is None else seed
     out = out or Path("sensiservo-out") / datetime.now().strftime("%Y%m%d-%H%M%S")
     # a table of 12 columns needs more than the 80 columns rich assumes when not on a terminal
@@ -88,6 +85,7 @@ def _print_desired(console: Console, sc) -> None:
 
 def _print_table(console: Console, summary: dict, features_only: bool) -> None:
     from .sim.experiment import PAPER_RESULTS
+    from .sim.scene import POSE_ERROR_KEYS
 
     mode = "feature level" if features_only else "rendered images"
     t = Table(title=f"sensiservo run ({mode}, seed {summary['seed']}) vs the paper's experiment")
@@ -97,7 +95,7 @@ def _print_table(console: Console, summary: dict, features_only: bool) -> None:
         e = r["final_error"]
         t.add_row(
             r["method"], "sensiservo", str(r["steps"]), "yes" if r["converged"] else f"no ({r['stop_reason']})",
-            *(f"{e[k]:.2f}" for k in ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")),
+            *(f"{e[k]:.2f}" for k in POSE_ERROR_KEYS),
             f"{r['min_border_margin_px']:.0f}", "yes" if r["features_lost"] else "no",
         )
         p = PAPER_RESULTS.get(r["method"])
@@ -171,7 +169,7 @@ def features(
 
 @app.command()
 def campaign(
-    trials: int | None = typer.Option(None, help="number of trials, random initial poses (default 100)"),
+    trials: int | None = typer.Option(None, help="number of trials, random initial poses (default 100; per level / grid cell in a study)"),
     methods: str | None = typer.Option(None, help="comma-separated list of proposed, 2.5d, ibvs, pbvs, or all (the paper's three; the default)"),
     seed: int | None = typer.Option(None, help="campaign seed; trial i's pose, errors and noise come from (seed, i) (default 0)"),
     features_only: bool | None = typer.Option(None, "--features-only/--images", help="feature-level simulation (default) or rendered images"),
@@ -186,7 +184,8 @@ def campaign(
     rotation_deg: float | None = typer.Option(None, help="envelope: each rotation-vector component in [-A, A] deg (default 15)"),
     margin_px: float | None = typer.Option(None, help="envelope: the whole target at least this far inside the image at the start (default 50)"),
     scenario: Path | None = typer.Option(None, help="base scenario TOML (its initial offset is replaced per trial)"),
-    study: str | None = typer.Option(None, help="robustness study preset: noise | calibration | depth (a campaign per level, in sub-folders)"),
+    study: str | None = typer.Option(None, help="study preset: noise | calibration | depth (a campaign per level, in sub-folders) | rotation (a convergence-domain map)"),
+    grid: str | None = typer.Option(None, help="rotation study: ROLLS:TILTS:RETREATS, comma-separated levels in deg, deg, mm (default 0,30,60,90,120,150,180:0,10,20,30:0,200,400)"),
     workers: int | None = typer.Option(None, help="local worker processes (default: all cores; 1 runs in this process)"),
     engine: str = typer.Option("trial", help="trial: one trial at a time | batch: units of --batch-size trials on the batched engine (feature level, ideal mover, proposed/ibvs; others run trial by trial); same rows"),
     batch_size: int = typer.Option(1000, help="trials per unit of the batch engine"),
@@ -204,11 +203,13 @@ def campaign(
     from rich.progress import TimeRemainingColumn
 
     from .sim import campaign as cp
+    from .sim.campaign import studies
 
     given = {
         "trials": trials, "methods": methods, "seed": seed, "features_only": features_only, "mover": mover, "noise_px": noise_px,
         "focal_pct": focal_pct, "principal_point_px": pp_px, "hand_eye_mm": hand_eye_mm, "hand_eye_deg": hand_eye_deg,
         "lateral_mm": lateral_mm, "back_mm": back_mm, "rotation_deg": rotation_deg, "margin_px": margin_px, "scenario": scenario,
+        "grid": grid,
     }  # fmt: skip
     given = {k: v for k, v in given.items() if v is not None}
     if retry_failed and not resume:
@@ -224,79 +225,42 @@ def campaign(
     console = Console(stderr=as_json, quiet=quiet or as_json, width=None if sys.stdout.isatty() else 160)
 
     try:
-        stored = None
-        if resume:
-            stored = _study_base(out) if study else cp.load_config(out)
-            if stored is None:
-                raise cp.CampaignError(f"--resume: {out} holds no campaign ({cp.CONFIG_FILE} missing)")
-        base = _campaign_config(given, stored)
-        if study:
-            plans = [(f"{name}/{lab}", v, c, out / name / lab, name) for name, _label, levels in cp.study_configs(study, base) for lab, v, c in levels]
-        else:
-            plans = [("campaign", None, base.validate(), out, None)]
+        base = _campaign_config(given, studies.stored_base(out, study) if resume else None)
+        plan = studies.plan(base, out, study)
         if scheduler:
             cp.check_scheduler(scheduler, connect_timeout)  # before anything is written
-        todos = [cp.open_campaign(c, d, resume=resume and (d / cp.CONFIG_FILE).exists(), retry_failed=retry_failed) for _, _, c, d, _ in plans]
-        if study:
-            (out / "study.json").write_text(json.dumps({"study": study, "base": base.to_dict()}, indent=2) + "\n")
+        todos = studies.open_plan(plan, resume=resume, retry_failed=retry_failed)
         with Progress(
             TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("trials"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
             console=Console(stderr=True), disable=quiet, transient=True,
         ) as progress:  # fmt: skip
-            task = progress.add_task(f"{'campaign' if not study else study:>10}", total=sum(len(t) for t in todos))
-            for (name, _, c, d, _), todo in zip(plans, todos):
-                if todo:
-                    progress.update(task, description=f"{name:>10}")
-                    cp.execute(c, d, todo, workers=n_workers, scheduler=scheduler, on_trial=lambda t, rows, pid: progress.advance(task), connect_timeout=connect_timeout, engine=engine, batch_size=batch_size)
+            task = progress.add_task(f"{study or 'campaign':>10}", total=sum(len(t) for t in todos))
+            studies.run_plan(
+                plan, todos, on_part=lambda part: progress.update(task, description=f"{part.name:>10}"),
+                workers=n_workers, scheduler=scheduler, on_trial=lambda t, rows, pid: progress.advance(task),
+                connect_timeout=connect_timeout, engine=engine, batch_size=batch_size,
+            )  # fmt: skip
     except cp.CampaignError as e:
         _fail(str(e))
     except KeyboardInterrupt:
         err.print(f"[bold yellow]interrupted:[/] the finished trials are in {out}; continue with: sensiservo campaign {f'--study {study} ' if study else ''}--resume --out {out}")
         raise typer.Exit(code=130) from None
 
-    from .report.campaign import plot_campaign, plot_study, print_summary, summarize
+    from .report.campaign import print_summary
 
-    results = {}
-    for name, v, c, d, _ in plans:
-        rows = cp.finalize(c, d)
-        results[name] = summary = summarize(rows, c.methods)
-        (d / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        if not study:
-            plot_campaign(rows, c.methods, d)
-    if study:
-        doc = {"study": study, "base": base.to_dict(), "studies": {}}
-        for name, label, levels in cp.study_configs(study, base):
-            lv = [{"label": lab, "value": v, "summary": results[f"{name}/{lab}"]} for lab, v, _ in levels]
-            doc["studies"][name] = {"parameter": label, "levels": lv}
-            plot_study([(x["value"], x["summary"]) for x in lv], label, out / f"campaign_study_{name}.png", title=f"{name} ({base.trials} trials per level)")
-        (out / "study.json").write_text(json.dumps(doc, indent=2) + "\n")
-        payload = doc
-    else:
-        payload = results["campaign"]
+    payload, summaries = studies.finish(plan)
     if as_json:
         sys.stdout.write(json.dumps(payload, indent=2) + "\n")
         return
-    c0 = plans[0][2]
+    c0 = plan.parts[0].cfg
     mode = ("feature level" if c0.features_only else "rendered images") + f", {c0.mover} mover, seed {c0.seed}"
-    for name, v, c, d, _ in plans:
-        print_summary(console, results[name], f"sensiservo campaign{' ' + name if study else ''} ({mode}): {results[name]['trials']} trials")
-    failed = sum(s["failed"] for r in results.values() for s in r["methods"].values())
+    for name, s in summaries.items():
+        print_summary(console, s, f"sensiservo campaign{' ' + name if study else ''} ({mode}): {s['trials']} trials")
+    failed = sum(m["failed"] for s in summaries.values() for m in s["methods"].values())
     if failed:
         console.print(f"[yellow]{failed} runs failed (raised); their errors are in the results.csv 'error' column[/]")
-    console.print(f"results.csv, summary.json{', study.json' if study else ' and figures'} in [bold]{out}[/]")
-
-
-def _study_base(out: Path):
-    """The base configuration of a study folder (for --resume)."""
-    from .sim.campaign import CampaignConfig, CampaignError
-
-    p = out / "study.json"
-    if not p.exists():
-        raise CampaignError(f"--resume: {out} holds no study (study.json missing)")
-    try:
-        return CampaignConfig.from_dict(json.loads(p.read_text())["base"])
-    except (ValueError, KeyError, TypeError) as e:
-        raise CampaignError(f"{p}: not a readable study: {e}") from None
+    figures = "study.json and the success-rate maps" if study == "rotation" else "study.json" if study else "figures"
+    console.print(f"results.csv, summary.json, {figures} in [bold]{out}[/]")
 
 
 def _range(text: str, name: str, symmetric: bool) -> tuple[float, float]:
@@ -315,20 +279,38 @@ def _range(text: str, name: str, symmetric: bool) -> tuple[float, float]:
     return parts[0], parts[1]
 
 
+def _grid(text: str):
+    """``ROLLS:TILTS:RETREATS``, each a comma-separated list of levels."""
+    from .sim.campaign import CampaignError, DomainGrid
+
+    try:
+        axes = [tuple(float(x) for x in part.split(",")) for part in text.split(":")]
+    except ValueError:
+        axes = []
+    if len(axes) != 3:
+        raise CampaignError(f"--grid: expected ROLLS:TILTS:RETREATS (comma-separated numbers), got {text!r}")
+    return DomainGrid(*axes)
+
+
 def _campaign_config(given: dict, stored):
     """The campaign configuration from the options given (``stored``: the campaign being resumed,
     whose values the options not given keep; a given option must agree with it, except --trials)."""
     from dataclasses import replace
 
     from .sim.campaign import CampaignConfig, CampaignError
-    from .sim.experiment import PAPER_METHODS
+    from .sim.experiment import parse_methods
     from .sim.scenario import ScenarioError, load_scenario
 
     v = dict(given)
     if "methods" in v:
-        v["methods"] = PAPER_METHODS if v["methods"].strip() == "all" else tuple(m.strip() for m in v["methods"].split(",") if m.strip())
+        try:
+            v["methods"] = parse_methods(v["methods"])
+        except ValueError as e:
+            raise CampaignError(str(e)) from None
     if "focal_pct" in v:
         v["focal_pct"] = _range(v["focal_pct"], "--focal-pct", symmetric=True)
+    if "grid" in v:
+        v["grid"] = _grid(v["grid"])
     if "scenario" in v:
         try:
             v["scenario"] = load_scenario(v["scenario"], check_view=False)
@@ -344,9 +326,9 @@ def _campaign_config(given: dict, stored):
     cfg = replace(base, envelope=replace(base.envelope, **env), **v)
     if stored is not None:
         a, b = cfg.to_dict(), stored.to_dict()
-        diff = [k for k in a if k != "trials" and a[k] != b[k]]
+        diff = [k for k in set(a) | set(b) if k != "trials" and a.get(k) != b.get(k)]
         if diff:
-            raise CampaignError(f"--resume: {', '.join(diff)} differ from the stored campaign; give no options but --trials (to extend it)")
+            raise CampaignError(f"--resume: {', '.join(sorted(diff))} differ from the stored campaign; give no options but --trials (to extend it)")
     return cfg
 
 

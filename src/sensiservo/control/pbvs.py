@@ -30,6 +30,7 @@ import numpy as np
 from spatialmath import SE3
 
 from ..features import FeatureError, FeatureSet
+from ..features.target import TARGET_HEIGHT_M, TARGET_WIDTH_M
 from .base import ServoLaw, StepDiagnostics
 from .depth import DepthEstimate
 from .errors import ServoInputError
@@ -72,8 +73,8 @@ class PBVS(ServoLaw):
 
     def __init__(
         self,
-        target_width: float = 0.3275,
-        target_height: float = 0.200,
+        target_width: float = TARGET_WIDTH_M,
+        target_height: float = TARGET_HEIGHT_M,
         gain_rotation: float = 0.6,
         gain_translation: float = 0.5,
         thresholds: Thresholds | None = None,

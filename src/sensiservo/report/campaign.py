@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Z95", "wilson_interval", "summarize", "print_summary", "plot_campaign", "plot_study"]
+__all__ = ["Z95", "wilson_interval", "method_stats", "summarize", "print_summary", "plot_campaign", "plot_study", "plot_domain"]
 
 Z95 = 1.959963984540054  # the 0.975 quantile of the standard normal
 
@@ -50,6 +50,7 @@ def _pct(values, q: float) -> float | None:
 
 
 def method_stats(rows: list[dict]) -> dict:
+    """The statistics of one method's rows (the definitions above)."""
     n = len(rows)
     conv = [r for r in rows if r["converged"]]
     k = len(conv)
@@ -223,3 +224,32 @@ def plot_study(levels: list[tuple[float, dict]], xlabel: str, path: Path, title:
     if title:
         fig.suptitle(title)
     return _save(fig, Path(path))
+
+
+def plot_domain(cells: list[dict], method: str, path: Path, title: str = "") -> Path:
+    """A convergence-domain map: ``method``'s success rate per cell, rotation about the optical
+    axis across, tilt up, one panel per retreat level; each cell labelled with its rate and
+    count. ``cells``: the rotation study's cells (``sim.campaign.studies.domain_cells``)."""
+    plt = _plt()
+    rolls, tilts, retreats = (sorted({c[k] for c in cells}) for k in ("roll_deg", "tilt_deg", "retreat_mm"))
+    fig, axs = plt.subplots(1, len(retreats), figsize=(1.0 + 0.75 * len(rolls) * len(retreats), 1.4 + 0.5 * len(tilts)), squeeze=False)
+    for ax, d in zip(axs[0], retreats):
+        rate = np.full((len(tilts), len(rolls)), np.nan)
+        for c in cells:
+            s = c["methods"][method]
+            if c["retreat_mm"] == d and s["n"]:
+                i, j = tilts.index(c["tilt_deg"]), rolls.index(c["roll_deg"])
+                rate[i, j] = s["success_rate"]
+                ax.text(j, i, f"{100 * s['success_rate']:.0f}%\n{s['converged']}/{s['n']}", ha="center", va="center", fontsize=7)
+        im = ax.imshow(rate, origin="lower", cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+        ax.set_xticks(range(len(rolls)), [f"{v:g}" for v in rolls])
+        ax.set_yticks(range(len(tilts)), [f"{v:g}" for v in tilts])
+        ax.set_xlabel("rotation about the optical axis (deg)")
+        ax.set_ylabel("tilt (deg)")
+        ax.set_title(f"retreat {d:g} mm")
+    fig.colorbar(im, ax=axs[0].tolist(), label="success rate", shrink=0.9)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110)  # (no tight_layout: it fights the shared colour bar)
+    _plt().close(fig)
+    return Path(path)

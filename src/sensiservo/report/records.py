@@ -1,4 +1,4 @@
-"""One servo run as plain arrays: what the figures, the CSV log and the summary read."""
+"""One servo run as plain arrays: what the figures and the CSV log read."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 from spatialmath import SE3
 
 from ..sim.loop import LoopResult
-from ..sim.scene import RectangleTarget, pose_error_mm_deg
+from ..sim.scene import POSE_ERROR_KEYS, RectangleTarget, pose_error_mm_deg
 from ..vision import Camera
 
 __all__ = ["RunRecord", "record_run", "write_log_csv", "pose_error_mm_deg"]
@@ -30,7 +30,6 @@ class RunRecord:
     ee_positions: np.ndarray  # (K, 3) m
     ee_desired: np.ndarray  # (3,)
     rows: list[dict] = field(default_factory=list)  # the per-step log
-    summary: dict = field(default_factory=dict)
 
 
 def record_run(
@@ -65,8 +64,8 @@ def record_run(
     rows = []
     for k, T in enumerate(res.poses):
         row = {"method": method, "pose_index": k, "phase": "initial" if k == 0 else ("active" if k == 1 else "servo")}
-        row.update({f"cam_{n}": v for n, v in zip(("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"), pose_error_mm_deg(SE3(), T))})
-        row.update({f"ee_err_{n}": v for n, v in zip(("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"), errs[k])})
+        row.update({f"cam_{n}": v for n, v in zip(POSE_ERROR_KEYS, pose_error_mm_deg(SE3(), T))})
+        row.update({f"ee_err_{n}": v for n, v in zip(POSE_ERROR_KEYS, errs[k])})
         if k < len(res.mover_states):
             for key, val in res.mover_states[k].items():
                 if key == "q":

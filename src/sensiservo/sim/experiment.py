@@ -23,9 +23,9 @@ from ..control import (
 )
 from .loop import ExactSensor, IdealMover, LoopResult, run_loop
 from .scenario import Scenario
-from .scene import pose_error_mm_deg
+from .summary import RunSummary
 
-__all__ = ["METHODS", "PAPER_METHODS", "PAPER_RESULTS", "make_law", "MethodRun", "run_method", "summary_row"]
+__all__ = ["METHODS", "PAPER_METHODS", "PAPER_RESULTS", "check_methods", "parse_methods", "make_law", "MethodRun", "run_method", "summary_row"]
 
 METHODS = ("proposed", "2.5d", "ibvs", "pbvs")
 PAPER_METHODS = ("proposed", "2.5d", "ibvs")
@@ -38,8 +38,29 @@ PAPER_RESULTS = {
 }
 
 
+def check_methods(methods) -> tuple[str, ...]:
+    """``methods`` as a tuple; ``ValueError`` naming any that is not one of :data:`METHODS`."""
+    methods = tuple(methods)
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        raise ValueError(f"unknown method {', '.join(bad)}; choose from {', '.join(METHODS)} or all")
+    return methods
+
+
+def parse_methods(text: str) -> tuple[str, ...]:
+    """A comma-separated list of methods, or ``all`` (the paper's three), checked.
+
+    >>> parse_methods("ibvs, proposed"), parse_methods("all")
+    (('ibvs', 'proposed'), ('proposed', '2.5d', 'ibvs'))
+    """
+    if text.strip() == "all":
+        return PAPER_METHODS
+    return check_methods(m.strip() for m in text.split(",") if m.strip())
+
+
 def make_law(method: str, sc: Scenario) -> ServoLaw:
     """The law of ``method`` with the scenario's gains and thresholds."""
+    check_methods((method,))
     kw = dict(gain_rotation=sc.servo.lambda_w_tc, gain_translation=sc.servo.lambda_v_tc, thresholds=sc.thresholds())
     if method == "proposed":
         return PartiallyDecoupledIBVS(**kw)
@@ -47,9 +68,7 @@ def make_law(method: str, sc: Scenario) -> ServoLaw:
         return ClassicalIBVS(**kw)
     if method == "2.5d":
         return HybridVS(desired_distance=sc.desired.distance_mm * 1e-3, **kw)
-    if method == "pbvs":
-        return PBVS(target_width=sc.target.width_mm * 1e-3, target_height=sc.target.height_mm * 1e-3, **kw)
-    raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    return PBVS(target_width=sc.target.width_mm * 1e-3, target_height=sc.target.height_mm * 1e-3, **kw)
 
 
 def make_estimator(sc: Scenario):
@@ -104,15 +123,13 @@ def run_method(method: str, sc: Scenario, features_only: bool = True, seed: int 
 
 def summary_row(run: MethodRun) -> dict:
     """The contract row of ``summary.json`` for one method (``steps`` counts the active step, as the paper does)."""
-    res = run.result
-    E = pose_error_mm_deg(run.T_desired * run.T_ec.inv(), res.poses[-1] * run.T_ec.inv())
-    active = 1 if len(res.poses) > 1 else 0
+    s = RunSummary.from_loop(run.result, run.T_desired, run.T_ec)
     return {
         "method": run.method,
-        "converged": bool(res.converged),
-        "steps": int(res.steps + active),
-        "final_error": dict(zip(("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg"), (float(v) for v in E))),
-        "min_border_margin_px": float(res.min_border_px),
-        "features_lost": bool(res.features_lost),
-        "stop_reason": res.reason,
+        "converged": s.converged,
+        "steps": s.steps,
+        "final_error": s.error_dict(),
+        "min_border_margin_px": s.min_border_px,
+        "features_lost": s.features_lost,
+        "stop_reason": s.stop_reason,
     }

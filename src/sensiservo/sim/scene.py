@@ -22,8 +22,12 @@ from spatialmath import SE3
 
 from ..control.depth import DepthEstimate, line_depths
 from ..features import RECTANGLE_AREAS, FeatureSet
+from ..features.target import TARGET_HEIGHT_M, TARGET_WIDTH_M
 
-__all__ = ["RectangleTarget", "offset_pose", "pose_error_mm_deg", "PAPER_DESIRED_CORNERS"]
+__all__ = ["RectangleTarget", "offset_pose", "pose_error_mm_deg", "POSE_ERROR_KEYS", "PAPER_DESIRED_CORNERS"]
+
+# the components of :func:`pose_error_mm_deg`, as every table, log and results file names them
+POSE_ERROR_KEYS = ("x_mm", "y_mm", "z_mm", "rx_deg", "ry_deg", "rz_deg")
 
 # Table II of the paper: desired corners A, B, C, D on the normalized plane.
 PAPER_DESIRED_CORNERS = np.array([[-0.3188, -0.1846], [0.3608, -0.1958], [0.3689, 0.2189], [-0.3148, 0.2338]])
@@ -34,8 +38,8 @@ class RectangleTarget:
     """A ``width`` x ``height`` (m) rectangle; default 327.5 x 200 mm, the size the paper's
     Tables I-II imply at the 480 mm desired distance (ERRATA.md §3)."""
 
-    width: float = 0.3275
-    height: float = 0.2000
+    width: float = TARGET_WIDTH_M
+    height: float = TARGET_HEIGHT_M
     areas: tuple[tuple[int, int, int], ...] = RECTANGLE_AREAS
 
     def __post_init__(self) -> None:

@@ -88,7 +88,7 @@ class ExtractParams:
     # inside, is probably the target partly out of view: found=False rather than a wrong
     # identity (None: no such check)
     partial_dark_frac: float | None = 0.25
-    # Optional shape prior: the target's width / height (e.g. 0.3275 / 0.2). A candidate whose
+    # Optional shape prior: the target's width / height (e.g. features.target's TARGET_WIDTH_M / TARGET_HEIGHT_M). A candidate whose
     # mean opposite-side length ratio on the normalized plane differs by more than
     # ``aspect_tolerance`` (relative) is rejected -- e.g. a dark square sticker when the target
     # itself is out of view. None: any dark quadrilateral.
