@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.stats import binomtest
+from spatialmath import SE3
 
 from sensiservo.report.campaign import summarize, wilson_interval
 from sensiservo.sim import campaign as cp
@@ -398,3 +399,95 @@ def test_batch_engine_options_checked(tmp_path):
         run_api(cfg, tmp_path / "a", engine="gpu")
     with pytest.raises(cp.CampaignError, match="--batch-size"):
         run_api(cfg, tmp_path / "b", engine="batch", batch_size=0)
+
+
+# -- the rotation study ------------------------------------------------------------------------------
+def decode_cell(row, pivot_mm=800.0):
+    """(roll, tilt, retreat) of a row's initial offset, from geometry alone: the camera looks at the
+    pivot (the board centre, on the desired optical axis); tilt is the angle between the optical
+    axes, retreat the extra distance to the pivot, roll the twist about the optical axis left
+    after the shortest rotation carrying the desired axis onto the initial one."""
+    o = np.array([row[k] for k in ("dx_mm", "dy_mm", "dz_mm", "drx_deg", "dry_deg", "drz_deg")])
+    R = SE3.EulerVec(np.radians(o[3:])).R
+    c, z = o[:3], R[:, 2]
+    to_pivot = np.array([0.0, 0.0, pivot_mm]) - c
+    assert np.allclose(np.cross(z, to_pivot), 0, atol=1e-6) and z @ to_pivot > 0  # it looks at the pivot
+    tilt = math.degrees(math.acos(np.clip(z[2], -1, 1)))
+    axis = np.cross([0.0, 0.0, 1.0], z)
+    swing = SE3.AngleAxis(math.radians(tilt), axis / np.linalg.norm(axis)).R if np.linalg.norm(axis) > 1e-12 else np.eye(3)
+    twist = swing.T @ R
+    assert abs(twist[2, 2] - 1) < 1e-9  # a rotation about z only
+    roll = math.degrees(math.atan2(twist[1, 0], twist[0, 0])) % 360
+    return roll, tilt, np.linalg.norm(to_pivot) - pivot_mm
+
+
+def nearest_cell(decoded, grid):
+    roll, tilt, retreat = decoded
+    cell = tuple(min(levels, key=lambda v: abs(v - x) if name != "roll" else abs((v - x + 180) % 360 - 180)) for name, levels, x in (("roll", grid.roll_deg, roll), ("tilt", grid.tilt_deg, tilt), ("retreat", grid.retreat_mm, retreat)))
+    assert abs((cell[0] - roll + 180) % 360 - 180) < 1e-6 and abs(cell[1] - tilt) < 1e-6 and abs(cell[2] - retreat) < 1e-6, (decoded, cell)
+    return cell
+
+
+def test_rotation_grid_poses_are_their_cells_and_see_the_whole_board():
+    from sensiservo.sim.campaign import studies
+
+    cfg = studies.rotation_config(cp.CampaignConfig(trials=2))
+    grid, sc = cfg.grid, cfg.scenario
+    assert cfg.trials == 2 * grid.n_cells == 2 * 7 * 4 * 3
+    T_d = sc.desired_pose()
+    assert np.allclose(T_d.A, SE3.Trans(0, 0, -0.8).A)  # 800 mm in front of the board's centre, fronto-parallel
+    cam, tgt = sc.true_camera(), sc.rectangle()
+    seen = {}
+    for i in range(cfg.trials):
+        t = cp.make_trial(cfg, i)
+        o = dict(zip(("dx_mm", "dy_mm", "dz_mm", "drx_deg", "dry_deg", "drz_deg"), t.offset))
+        seen.setdefault(nearest_cell(decode_cell(o), grid), []).append(i)
+        P = tgt.corners_camera(cp.trial_scenario(cfg, t).initial_pose())
+        uv = cam.project(P[:, :2] / P[:, 2:3])
+        assert cam.in_image(uv, 50).all(), (i, grid.cell(i))  # the board in view, 50 px inside, in every cell
+    assert set(seen) == set(grid.cells) and all(len(v) == 2 for v in seen.values())
+    assert cp.make_trial(cfg, 5) == cp.make_trial(replace(cfg, trials=cfg.trials * 3), 5)  # extending keeps the trials
+
+
+def test_rotation_study_map_matches_its_rows(tmp_path):
+    from typer.testing import CliRunner
+
+    from sensiservo.cli import app
+
+    out = tmp_path / "rot"
+    args = ["campaign", "--study", "rotation", "--grid", "0,90,180:0,25:0,300", "--methods", "proposed,ibvs", "--engine", "batch", "--workers", "1", "--quiet", "--out", str(out)]
+    assert CliRunner().invoke(app, [*args, "--trials", "1"]).exit_code == 0
+    r = CliRunner().invoke(app, [*args, "--trials", "3", "--resume"])  # extended: 3 trials per cell
+    assert r.exit_code == 0, r.output
+    doc = json.loads((out / "study.json").read_text())
+    cfg = cp.load_config(out / "rotation")
+    assert cfg.mover == "ideal" and cfg.trials == 3 * 12 and doc["studies"]["rotation"]["trials_per_cell"] == 3
+    rows = cp.read_results(out / "rotation" / "results.csv", cfg.methods)
+    assert len(rows) == 36 * 2 and all(r["status"] == "ok" for r in rows)
+    by_cell: dict = {}
+    for row in rows:
+        by_cell.setdefault((nearest_cell(decode_cell(row), cfg.grid), row["method"]), []).append(row["converged"])
+    cells = doc["studies"]["rotation"]["cells"]
+    assert len(cells) == 12
+    for c in cells:
+        key = (c["roll_deg"], c["tilt_deg"], c["retreat_mm"])
+        assert c["trials"] == 3
+        for m in cfg.methods:
+            got = by_cell[(key, m)]
+            s = c["methods"][m]
+            assert (s["n"], s["converged"], s["success_rate"]) == (3, sum(got), sum(got) / 3), (key, m)
+    assert json.loads((out / "rotation" / "summary.json").read_text()) == summarize(rows, cfg.methods)
+    assert all((out / f"campaign_domain_{m}.png").stat().st_size > 1000 for m in cfg.methods)
+    # the trivial cell (no rotation, no tilt, no retreat: the desired pose itself) converges
+    assert all(by_cell[((0.0, 0.0, 0.0), m)] == [True] * 3 for m in cfg.methods)
+
+
+def test_grid_needs_the_rotation_study(tmp_path):
+    from typer.testing import CliRunner
+
+    from sensiservo.cli import app
+
+    for args, needle in ((["--grid", "0,90:0:0"], "--study rotation"), (["--study", "rotation", "--grid", "0:0:-900"], "retreat levels"), (["--study", "rotation", "--grid", "0,x:0:0"], "ROLLS:TILTS:RETREATS")):
+        r = CliRunner().invoke(app, ["campaign", "--trials", "1", *args, "--out", str(tmp_path / "o")])
+        assert r.exit_code == 2 and needle in r.output, r.output
+        assert not (tmp_path / "o").exists()

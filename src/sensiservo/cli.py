@@ -173,7 +173,7 @@ def campaign(
     methods: str | None = typer.Option(None, help="comma-separated list of proposed, 2.5d, ibvs, pbvs, or all (the paper's three; the default)"),
     seed: int | None = typer.Option(None, help="campaign seed; trial i's pose, errors and noise come from (seed, i) (default 0)"),
     features_only: bool | None = typer.Option(None, "--features-only/--images", help="feature-level simulation (default) or rendered images"),
-    mover: str | None = typer.Option(None, help="arm: the UP6 with IK, as `sensiservo run` (default) | ideal: exact camera steps"),
+    mover: str | None = typer.Option(None, help="arm: the UP6 with IK, as `sensiservo run` (default) | ideal: exact camera steps (the rotation study's default)"),
     noise_px: float | None = typer.Option(None, help="pixel noise sigma (px), feature level (default: the scenario's, 0.3)"),
     focal_pct: str | None = typer.Option(None, help="focal-length error (%) per trial, uniform: A (in [-A, A]) or LO:HI (default 0)"),
     pp_px: float | None = typer.Option(None, help="principal-point error (px), each axis uniform in [-A, A] (default 0)"),
@@ -212,6 +212,8 @@ def campaign(
         "grid": grid,
     }  # fmt: skip
     given = {k: v for k, v in given.items() if v is not None}
+    if not resume:  # (a resumed study has its defaults in its stored base)
+        given = {**studies.STUDY_DEFAULTS.get(study, {}), **given}
     if retry_failed and not resume:
         _fail("--retry-failed needs --resume")
     if resume and out is None:

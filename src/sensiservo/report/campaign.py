@@ -232,7 +232,8 @@ def plot_domain(cells: list[dict], method: str, path: Path, title: str = "") -> 
     count. ``cells``: the rotation study's cells (``sim.campaign.studies.domain_cells``)."""
     plt = _plt()
     rolls, tilts, retreats = (sorted({c[k] for c in cells}) for k in ("roll_deg", "tilt_deg", "retreat_mm"))
-    fig, axs = plt.subplots(1, len(retreats), figsize=(1.0 + 0.75 * len(rolls) * len(retreats), 1.4 + 0.5 * len(tilts)), squeeze=False)
+    size = (1.6 + (0.6 + 0.75 * len(rolls)) * len(retreats), 1.8 + 0.55 * len(tilts))
+    fig, axs = plt.subplots(1, len(retreats), figsize=size, squeeze=False, sharey=True, layout="constrained")  # (constrained: room for the colour bar)
     for ax, d in zip(axs[0], retreats):
         rate = np.full((len(tilts), len(rolls)), np.nan)
         for c in cells:
@@ -245,11 +246,11 @@ def plot_domain(cells: list[dict], method: str, path: Path, title: str = "") -> 
         ax.set_xticks(range(len(rolls)), [f"{v:g}" for v in rolls])
         ax.set_yticks(range(len(tilts)), [f"{v:g}" for v in tilts])
         ax.set_xlabel("rotation about the optical axis (deg)")
-        ax.set_ylabel("tilt (deg)")
         ax.set_title(f"retreat {d:g} mm")
-    fig.colorbar(im, ax=axs[0].tolist(), label="success rate", shrink=0.9)
+    axs[0, 0].set_ylabel("tilt (deg)")
+    fig.colorbar(im, ax=axs[0].tolist(), label="success rate")
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)  # (no tight_layout: it fights the shared colour bar)
-    _plt().close(fig)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
     return Path(path)

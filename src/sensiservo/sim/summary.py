@@ -93,15 +93,20 @@ class RunSummary:
     @classmethod
     def from_loop(cls, result, T_desired: SE3, T_ec: SE3 | None = None) -> "RunSummary":
         """From a :class:`~sensiservo.sim.loop.LoopResult`. ``T_ec``: the camera in the
-        end-effector frame (the error is then the end-effector's); None: the camera's."""
-        T_d, T = T_desired, result.poses[-1]
-        if T_ec is not None:
-            T_d, T = T_d * T_ec.inv(), T * T_ec.inv()
+        end-effector frame (the error is then the end-effector's); None: the camera's. A run the
+        mover refused to start has no pose: its error is NaN."""
+        if result.poses:
+            T_d, T = T_desired, result.poses[-1]
+            if T_ec is not None:
+                T_d, T = T_d * T_ec.inv(), T * T_ec.inv()
+            error = _error(T_d, T)
+        else:
+            error = (math.nan,) * len(POSE_ERROR_KEYS)
         return cls(
             converged=bool(result.converged),
             steps=paper_steps(result.steps, len(result.poses) > 1),
             stop_reason=result.reason,
-            final_error=_error(T_d, T),
+            final_error=error,
             min_border_px=float(result.min_border_px),
             features_lost=bool(result.features_lost),
             monitor_steps=sum(1 for r in result.results if r.diagnostics.monitor),

@@ -24,7 +24,7 @@ from .config import CampaignConfig, CampaignError
 from .grid import DomainGrid
 from .results import CONFIG_FILE, finalize, load_config, open_campaign
 
-__all__ = ["STUDIES", "STUDY_GROUPS", "ROTATION_DESIRED_MM", "study_configs", "rotation_config", "domain_cells", "Part", "Plan", "plan", "stored_base", "open_plan", "run_plan", "finish"]
+__all__ = ["STUDIES", "STUDY_GROUPS", "STUDY_DEFAULTS", "ROTATION_DESIRED_MM", "study_configs", "rotation_config", "domain_cells", "Part", "Plan", "plan", "stored_base", "open_plan", "run_plan", "finish"]
 
 # name -> (parameter label, [(level label, level value, changes to the campaign config)])
 STUDIES: dict[str, tuple[str, list[tuple[str, float, dict]]]] = {
@@ -45,6 +45,9 @@ ROTATION_LABEL = "rotation about the optical axis (deg) x tilt (deg) x retreat (
 # enough that the 327.5 x 200 mm board (its circumscribed circle, 436 px in radius) stays in the
 # 1626 x 1238 px image at any rotation about the axis.
 ROTATION_DESIRED_MM = 800.0
+# A study's values for the options not given. The rotation study maps the laws' domain: the arm's
+# reach and joint limits would add their own failures (far and rolled poses), so the ideal mover.
+STUDY_DEFAULTS: dict[str, dict] = {ROTATION: {"mover": "ideal"}}
 
 
 def _level(cfg: CampaignConfig, chg: dict) -> CampaignConfig:
