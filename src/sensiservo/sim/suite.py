@@ -28,6 +28,7 @@ from spatialmath import SE3
 
 from .experiment import METHODS, run_method
 from .scenario import Scenario
+from .summary import RunSummary
 
 __all__ = ["SuiteCase", "canonical_cases", "run_case", "run_suite", "SUITE_FIELDS", "ROTATION_ANGLES", "DESIRED_DISTANCE_MM"]
 
@@ -90,23 +91,23 @@ def canonical_cases() -> list[SuiteCase]:
 
 def _row(case: SuiteCase, method: str, mover: str, run) -> dict:
     res = run.result
-    # positions of the camera in the target frame; retreat = how far the camera went behind
-    # both its start and its goal along the target's normal (the target frame's z axis)
+    s = RunSummary.from_loop(res, run.T_desired, run.T_ec)
+    # camera positions in the target frame; the retreat is how far the camera went behind both
+    # its start and its goal along the target's normal (the target frame's z axis)
     z = np.array([-p.t[2] for p in res.poses])
     retreat = max(0.0, float(z.max() - max(z[0], -run.T_desired.t[2])))
     path = float(np.sum(np.linalg.norm(np.diff([p.t for p in res.poses], axis=0), axis=1))) if len(res.poses) > 1 else 0.0
-    active = 1 if len(res.poses) > 1 else 0
     return {
         "name": case.name,
         "method": method,
         "mover": mover,
-        "converged": bool(res.converged),
-        "steps": int(res.steps + active),
-        "features_lost": bool(res.features_lost),
+        "converged": s.converged,
+        "steps": s.steps,
+        "features_lost": s.features_lost,
         "max_retreat_mm": 1e3 * retreat,
-        "min_border_margin_px": float(res.min_border_px),
+        "min_border_margin_px": s.min_border_px,
         "path_length_mm": 1e3 * path,
-        "stop_reason": res.reason,
+        "stop_reason": s.stop_reason,
     }
 
 
