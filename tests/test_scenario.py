@@ -43,6 +43,10 @@ def test_examples_load_and_target_in_view(path):
         ("[initial]\noffset_mm_deg = [1, 2]\n", "initial.offset_mm_deg"),
         ("[initial]\noffset_mm_deg = [400, 0, -100, 0, 0, 0]\n", "not fully in view"),
         ("[target\n", "not valid TOML"),
+        ("[robot]\nboard_pose_mm_deg = [5000, 0, 0, 0, 0, 0]\n", "robot.board_pose_mm_deg: Value error, board pose: position (first three, mm) must be within [-3000, 3000]"),
+        ("[robot]\nboard_pose_mm_deg = [0, 0, 0, 400, 0, 0]\n", "rotation vector (last three, deg) within [-360, 360]"),
+        ("[robot]\nboard_pose_mm_deg = [0, 0, 0]\n", "robot.board_pose_mm_deg"),
+        ("[robot]\nhand_eye_pose_mm_deg = [0, 0, 900, 0, 0, 0]\n", "robot.hand_eye_pose_mm_deg: Value error, hand-eye pose: position (first three, mm) must be within [-500, 500]"),
     ],
 )
 def test_bad_scenarios_name_the_problem(tmp_path, text, needle):
@@ -65,23 +69,6 @@ def test_believed_camera_applies_errors():
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.stem for p in EXAMPLES])
 def test_examples_reachable(path):
     load_scenario(path).check_reach()
-
-
-@pytest.mark.parametrize(
-    "text, needle",
-    [
-        ("[robot]\nboard_pose_mm_deg = [5000, 0, 0, 0, 0, 0]\n", "robot.board_pose_mm_deg: Value error, board pose: position (first three, mm) must be within [-3000, 3000]"),
-        ("[robot]\nboard_pose_mm_deg = [0, 0, 0, 400, 0, 0]\n", "rotation vector (last three, deg) within [-360, 360]"),
-        ("[robot]\nboard_pose_mm_deg = [0, 0, 0]\n", "robot.board_pose_mm_deg"),
-        ("[robot]\nhand_eye_pose_mm_deg = [0, 0, 900, 0, 0, 0]\n", "robot.hand_eye_pose_mm_deg: Value error, hand-eye pose: position (first three, mm) must be within [-500, 500]"),
-    ],
-)
-def test_bad_robot_section_names_the_field_and_range(tmp_path, text, needle):
-    p = tmp_path / "bad.toml"
-    p.write_text(text)
-    with pytest.raises(ScenarioError) as e:
-        load_scenario(p)
-    assert needle in str(e.value)
 
 
 @pytest.mark.parametrize(

@@ -34,7 +34,7 @@ from .active import AUTO, PAPER_ACTIVE_STEP_MM, resolve_active_step
 from .gate import predict_points, rejected
 from .guard import Guard, depth_median, feature_error
 from .movers import IdealMover, MotionRefused, Mover
-from .scene import RectangleTarget
+from .scene import RectangleTarget, pose_error_mm_deg
 from .sensors import ExactSensor, Observation, Sensor
 
 __all__ = ["LoopResult", "run_loop", "run_feature_loop", "PAPER_ACTIVE_STEP_MM"]
@@ -67,9 +67,10 @@ class LoopResult:
         return stops.kind_of(self.reason) == stops.FEATURES_LOST
 
     def final_error(self, T_desired: SE3) -> tuple[float, float]:
-        """(translation error (m), rotation error (rad)) of the last pose w.r.t. ``T_desired``."""
-        E = T_desired.inv() * self.poses[-1]
-        return float(np.linalg.norm(E.t)), float(np.linalg.norm(E.angvec()[0]))
+        """(translation error (m), rotation error (rad)) of the last pose w.r.t. ``T_desired``
+        (the norms of :func:`~sensiservo.sim.scene.pose_error_mm_deg`)."""
+        e = pose_error_mm_deg(T_desired, self.poses[-1])
+        return 1e-3 * float(np.linalg.norm(e[:3])), float(np.radians(np.linalg.norm(e[3:])))
 
 
 def run_loop(
