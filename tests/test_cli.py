@@ -120,7 +120,9 @@ def test_bench_json_contract():
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
     keys = ["proposed_step_us", "ibvs_step_us", "batched_scene_step_us", "vision_frame_ms", "render_frame_ms", "feature_sim_steps_per_s", "campaign_trials_per_min"]
-    assert list(d) == keys + ["machine"]
+    assert list(d) == keys + ["visp_ibvs_step_us", "machine"]
     for k in keys:
         assert isinstance(d[k], float) and 0 < d[k] < float("inf"), k
+    v = d["visp_ibvs_step_us"]  # measured in the same run when ViSP is installed, else null
+    assert v is None or (isinstance(v, float) and 0 < v < float("inf"))
     assert isinstance(d["machine"], str) and "cores" in d["machine"]

@@ -18,13 +18,23 @@ feature_sim_steps_per_s the feature-level closed loop of one scene (``run_loop``
                         with 0.3 px noise, triangulation depth, ideal mover), servo steps per s
 campaign_trials_per_min ``sensiservo campaign`` defaults (feature level, UP6 arm, the paper's
                         three methods, all cores), trials per minute
+visp_ibvs_step_us       ViSP's ``vpServo::computeControlLaw`` (4 points, current interaction
+                        matrix), timed now by ``benchmarks/visp/visp_ibvs_bench.cpp`` built
+                        against the installed ViSP (:func:`visp_reference`); None without ViSP
 ======================  =====================================================================
+
+The references (ViSP, MVTB) are measured in the same run, never taken from elsewhere: a ratio
+is only as good as the two timings' sharing one machine and one moment.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import platform
+import shutil
+import subprocess
 import tempfile
 import time
 from collections.abc import Callable
@@ -32,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ANCHORS", "KEYS", "measure", "machine", "law_steps", "batched_steps", "vision_and_render", "feature_loops", "campaign_time", "campaign_rate"]
+__all__ = ["KEYS", "measure", "machine", "law_steps", "batched_steps", "vision_and_render", "feature_loops", "campaign_time", "campaign_rate", "visp_binary", "visp_reference", "mvtb_reference"]
 
 KEYS = (
     "proposed_step_us",
@@ -42,11 +52,10 @@ KEYS = (
     "render_frame_ms",
     "feature_sim_steps_per_s",
     "campaign_trials_per_min",
+    "visp_ibvs_step_us",
     "machine",
 )
-# Published on this kind of machine (issue 7): ViSP 3.5 vpServo::computeControlLaw(), 4 points;
-# Machine Vision Toolbox for Python 2.4 IBVS step.
-ANCHORS = {"visp_ibvs_step_us": 14.0, "mvtb_ibvs_step_us": (220.0, 240.0)}
+_BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"  # present in a source checkout
 
 
 def machine() -> str:
@@ -77,21 +86,41 @@ def _per_call(fn: Callable[[], object], calls: int, repeats: int) -> float:
     return float(np.median(blocks))
 
 
-def _scene():
+def _poses():
+    """The paper's rectangle, its desired camera pose and a perturbed current one."""
     from spatialmath import SE3
 
-    from .control import DepthEstimate
-    from .sim import ExactSensor, RectangleTarget
+    from .sim import RectangleTarget
     from .sim.scenario import paper_desired_pose
 
     target = RectangleTarget()
     T_des = paper_desired_pose(target)
+    return target, T_des, T_des * SE3.Trans(0.02, -0.01, -0.06) * SE3.RPY(0.04, -0.03, 0.08)
+
+
+def _scene():
+    from .control import DepthEstimate
+    from .sim import ExactSensor
+
+    target, T_des, T = _poses()
     sensor = ExactSensor()
     desired = sensor.observe(target, T_des).features
-    T = T_des * SE3.Trans(0.02, -0.01, -0.06) * SE3.RPY(0.04, -0.03, 0.08)
     current = sensor.observe(target, T).features
     z = target.corners_camera(T)[:, 2] * 1.05  # a 5 % depth error, as after estimation
     return target, T_des, current, desired, DepthEstimate(z, z.copy())
+
+
+def visp_scene() -> np.ndarray:
+    """The harness's input, ``(8, 3)``: the 4 current points of :func:`_scene` (normalized
+    ``x, y`` and their true depth ``Z``), then the 4 desired ones."""
+    from .sim import ExactSensor
+
+    target, T_des, T = _poses()
+    rows = []
+    for pose in (T, T_des):
+        p = ExactSensor().observe(target, pose).features.points
+        rows.append(np.column_stack([p, target.corners_camera(pose)[:, 2]]))
+    return np.vstack(rows)
 
 
 def law_steps(calls: int = 2000, repeats: int = 9) -> dict[str, float]:
@@ -265,7 +294,7 @@ def mvtb_reference() -> dict | None:
     (a source checkout); else None. MVTB is never a dependency."""
     import importlib.util
 
-    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_mvtb.py"
+    path = _BENCHMARKS / "bench_mvtb.py"
     if not path.exists():
         return None
     spec = importlib.util.spec_from_file_location("bench_mvtb", path)
@@ -274,13 +303,68 @@ def mvtb_reference() -> dict | None:
     return mod.measure()
 
 
+def _cache_dir() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sensiservo" / "visp-bench"
+
+
+def visp_binary() -> tuple[Path | None, str]:
+    """The ViSP harness ``benchmarks/visp/visp_ibvs_bench.cpp`` compiled against the installed
+    ViSP, and ViSP's version; ``(None, why)`` when it cannot be built here (no source checkout,
+    no ``pkg-config``, no ViSP, no C++ compiler). Built once with ``$CXX`` (else ``c++``/``g++``)
+    ``-O2`` and ``pkg-config --cflags --libs visp``, and cached in ``~/.cache/sensiservo/visp-bench``
+    under the hash of the source, the compiler, the flags and the version. A failing build of
+    a present ViSP raises ``RuntimeError`` with the compiler's message."""
+    src = _BENCHMARKS / "visp" / "visp_ibvs_bench.cpp"
+    if not src.exists():
+        return None, f"{src} not found (a source checkout has it)"
+    if shutil.which("pkg-config") is None:
+        return None, "pkg-config not found (apt-get install pkg-config libvisp-dev)"
+    if subprocess.run(["pkg-config", "--exists", "visp"]).returncode != 0:
+        return None, "ViSP not found by pkg-config (apt-get install libvisp-dev)"
+    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
+    if cxx is None:
+        return None, "no C++ compiler (apt-get install g++)"
+    pc = lambda *a: subprocess.run(["pkg-config", *a, "visp"], capture_output=True, text=True, check=True).stdout.strip()  # noqa: E731
+    version, flags = pc("--modversion"), pc("--cflags", "--libs").split()
+    key = hashlib.sha256("\0".join([src.read_text(), cxx, *flags, version]).encode()).hexdigest()[:16]
+    exe = _cache_dir() / f"visp_ibvs_bench-{key}"
+    if not exe.exists():
+        exe.parent.mkdir(parents=True, exist_ok=True)
+        tmp = exe.with_name(f"{exe.name}.{os.getpid()}.tmp")
+        r = subprocess.run([cxx, "-O2", "-o", str(tmp), str(src), *flags], capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f"building {src.name} against ViSP {version} failed:\n{r.stderr[-2000:]}")
+        os.replace(tmp, exe)  # atomic: a concurrent build leaves one complete binary
+    return exe, version
+
+
+def visp_reference(calls: int = 2000, repeats: int = 9, scene: np.ndarray | None = None) -> dict:
+    """ViSP's 4-point IBVS step (``vpServo::computeControlLaw``, eye-in-hand, current
+    interaction matrix at the true depths) timed now: the median over ``repeats`` blocks of the
+    mean of ``calls`` calls, as :func:`law_steps` times ours. ``scene`` (default
+    :func:`visp_scene`): ``(8, 3)`` rows ``x, y, Z``, current then desired. Returns
+    ``visp_ibvs_step_us`` (None when ViSP cannot be built here, with ``visp_note`` saying why),
+    ``visp_version`` and ViSP's ``visp_velocity`` (gain 0.5) for that scene."""
+    exe, version = visp_binary()
+    if exe is None:
+        return {"visp_ibvs_step_us": None, "visp_version": None, "visp_note": version}
+    xyz = visp_scene() if scene is None else np.asarray(scene, dtype=float)
+    r = subprocess.run([str(exe), str(int(calls)), str(int(repeats))], input=" ".join(f"{v:.17g}" for v in xyz.ravel()), capture_output=True, text=True, check=True)
+    out = json.loads(r.stdout)
+    return {"visp_ibvs_step_us": float(out["visp_ibvs_step_us"]), "visp_version": out["visp_version"], "visp_velocity": out["velocity"]}
+
+
 def measure(quick: bool = False, on_stage: Callable[[str], None] | None = None) -> dict:
     """Every figure: the contract keys (:data:`KEYS`) plus the extra ones the table shows."""
     stage = on_stage or (lambda s: None)
     k = 0.25 if quick else 1.0
     res: dict = {}
-    stage("single-scene law steps")
+    stage("single-scene law steps, and ViSP's")
     res.update(law_steps(calls=int(2000 * k) or 100))
+    try:
+        res.update(visp_reference(calls=int(2000 * k) or 100))
+    except (RuntimeError, subprocess.CalledProcessError) as e:  # ViSP is there but the harness fails: say so
+        res.update(visp_ibvs_step_us=None, visp_version=None, visp_note=f"{e}{getattr(e, 'stderr', '') or ''}"[-500:])
     stage("batched law steps (N = 10,000)")
     res.update(batched_steps())
     stage("rendering and vision")
@@ -290,8 +374,7 @@ def measure(quick: bool = False, on_stage: Callable[[str], None] | None = None) 
     stage("campaigns")
     res.update(campaign_rate(trials=max(40, int(300 * k))))
     stage("MVTB reference (optional)")
-    m = mvtb_reference()
-    if m is not None:
-        res["mvtb_ibvs_step_us"], res["mvtb_ibvs_sim_step_us"], res["mvtb_version"] = m["mvtb_ibvs_step_us"], m["mvtb_ibvs_sim_step_us"], m["mvtb_version"]
+    m = mvtb_reference() or {"mvtb_ibvs_step_us": None, "mvtb_ibvs_sim_step_us": None, "mvtb_version": None}
+    res.update({key: m[key] for key in ("mvtb_ibvs_step_us", "mvtb_ibvs_sim_step_us", "mvtb_version")})
     res["machine"] = machine()
     return res

@@ -10,7 +10,7 @@ motion.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -21,7 +21,7 @@ from .errors import ServoInputError
 from .kernels import use_kernel
 from .limits import StepLimits, Thresholds, limit_step
 
-__all__ = ["ServoInputError", "MatrixReport", "StepDiagnostics", "StepResult", "ServoLaw", "pinv_checked", "pinv_columns3"]
+__all__ = ["ServoInputError", "MatrixReport", "StepDiagnostics", "KernelRow", "StepResult", "ServoLaw", "pinv_checked", "pinv_columns3"]
 
 
 class MatrixReport(NamedTuple):
@@ -76,21 +76,118 @@ def pinv_columns3(mats: list[np.ndarray], names: list[str], need_rank: int = 3, 
     return out
 
 
-@dataclass
+_DIAGNOSTIC_FIELDS = ("errors", "matrices", "parts", "gain_rotation", "monitor", "limited", "limit_scale", "notes")
+
+
+def limit_note(scale: float) -> str:
+    """The note of a step the limits scaled (one text for both engines)."""
+    return f"step scaled by {scale:.3f} to respect the per-axis limits"
+
+
 class StepDiagnostics:
-    """What one step did and why: errors, partial commands, gains, limits, matrix health."""
+    """What one step did and why: errors, partial commands, gains, limits, matrix health.
 
-    errors: dict[str, float]  # max |error| per feature group
-    matrices: dict[str, MatrixReport] = field(default_factory=dict)
-    parts: dict[str, np.ndarray] = field(default_factory=dict)  # e.g. v_cap, v_caw, w
-    gain_rotation: float | None = None  # effective lambda_w T_c after the monitor
-    monitor: list[str] = field(default_factory=list)  # one message per intervention
-    limited: bool = False
-    limit_scale: float = 1.0
-    notes: list[str] = field(default_factory=list)
+    ``errors``: max |error| per feature group; ``matrices``: a :class:`MatrixReport` per
+    pseudo-inverted matrix; ``parts``: partial commands (e.g. ``v_cap``, ``v_caw``, ``w``);
+    ``gain_rotation``: the effective ``lambda_w T_c`` after the monitor; ``monitor``: one
+    message per intervention; ``limited``, ``limit_scale``: the step limits' action; ``notes``.
+
+    The reference path fills every field as it goes. The compiled path hands over its output
+    row instead (:meth:`deferred`): each field is built from it on first access, so a step
+    whose diagnostics nobody reads costs no dicts, reports or strings (most of a compiled
+    step's time was spent building them). Either way the fields are plain attributes with the
+    same values (``tests/test_kernels.py``).
+
+    >>> d = StepDiagnostics(errors={"point": 0.01})
+    >>> d.limited, d.limit_scale, d.notes
+    (False, 1.0, [])
+    """
+
+    __slots__ = _DIAGNOSTIC_FIELDS + ("_source",)
+
+    def __init__(
+        self,
+        errors: dict[str, float],
+        matrices: dict[str, MatrixReport] | None = None,
+        parts: dict[str, np.ndarray] | None = None,
+        gain_rotation: float | None = None,
+        monitor: list[str] | None = None,
+        limited: bool = False,
+        limit_scale: float = 1.0,
+        notes: list[str] | None = None,
+    ):
+        self.errors = errors
+        self.matrices = {} if matrices is None else matrices
+        self.parts = {} if parts is None else parts
+        self.gain_rotation = gain_rotation
+        self.monitor = [] if monitor is None else monitor
+        self.limited = limited
+        self.limit_scale = limit_scale
+        self.notes = [] if notes is None else notes
+        self._source = None
+
+    @classmethod
+    def deferred(cls, source: "KernelRow") -> "StepDiagnostics":
+        """Diagnostics whose field ``f`` is ``source.f()``, computed on first access and kept."""
+        d = cls.__new__(cls)
+        d._source = source
+        return d
+
+    def __getattr__(self, name: str):
+        # only reached for an unset slot, i.e. a field of deferred diagnostics not yet read
+        if name not in _DIAGNOSTIC_FIELDS:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = getattr(self._source, name)()
+        setattr(self, name, value)
+        return value
+
+    def _values(self) -> tuple:
+        return tuple(getattr(self, f) for f in _DIAGNOSTIC_FIELDS)
+
+    def __reduce__(self):  # pickles (campaign workers) as plain values
+        return (type(self), self._values())
+
+    def __eq__(self, other) -> bool:
+        return type(other) is type(self) and self._values() == other._values()
+
+    __hash__ = None  # mutable, like the dataclass it replaces
+
+    def __repr__(self) -> str:
+        return f"StepDiagnostics({', '.join(f'{f}={v!r}' for f, v in zip(_DIAGNOSTIC_FIELDS, self._values()))})"
 
 
-@dataclass
+class KernelRow:
+    """The source of :meth:`StepDiagnostics.deferred`: one compiled step's output row ``out``,
+    read on demand. This base gives the fields every kernel step shares: the limits, from the
+    row's scale (slot ``SCALE``) and converged flag, exactly as :meth:`ServoLaw._finish` sets
+    them. A law's subclass sets ``SCALE`` and adds the rest (``errors``, ``matrices``, ...)."""
+
+    __slots__ = ("out", "converged")
+    SCALE: int  # index of the limit scale in ``out``
+
+    def matrices(self) -> dict:
+        return {}
+
+    def parts(self) -> dict:
+        return {}
+
+    def gain_rotation(self) -> float | None:
+        return None
+
+    def monitor(self) -> list[str]:
+        return []
+
+    def limited(self) -> bool:
+        return not self.converged and float(self.out[self.SCALE]) < 1.0
+
+    def limit_scale(self) -> float:
+        return 1.0 if self.converged else float(self.out[self.SCALE])
+
+    def notes(self) -> list[str]:
+        return [limit_note(float(self.out[self.SCALE]))] if self.limited() else []
+
+
+@dataclass(slots=True)
 class StepResult:
     twist: np.ndarray  # (6,) camera displacement for this cycle, [v (m), w (rad)], camera frame
     diagnostics: StepDiagnostics
@@ -176,7 +273,7 @@ class ServoLaw(ABC):
             return StepResult(twist=twist, diagnostics=diag, converged=True)
         diag.limited, diag.limit_scale = scale < 1.0, scale
         if scale < 1.0:
-            diag.notes.append(f"step scaled by {scale:.3f} to respect the per-axis limits")
+            diag.notes.append(limit_note(scale))
         return StepResult(twist=twist, diagnostics=diag, converged=False)
 
     def reference_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:

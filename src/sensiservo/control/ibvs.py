@@ -6,11 +6,35 @@ import numpy as np
 
 from ..features import FeatureError, FeatureSet, point_L
 from . import kernels
-from .base import MatrixReport, ServoLaw, StepDiagnostics, StepResult, pinv_checked
+from .base import KernelRow, MatrixReport, ServoLaw, StepDiagnostics, StepResult, pinv_checked
 from .depth import DepthEstimate
 from .limits import StepLimits, Thresholds
 
-__all__ = ["ClassicalIBVS"]
+__all__ = ["ClassicalIBVS", "IBVSRow"]
+
+
+_TWIST = slice(kernels.IBVS.index("twist"), kernels.IBVS.index("twist") + 6)
+_STATUS = kernels.IBVS.index("status")
+_CONVERGED = kernels.IBVS.index("converged")
+
+
+class IBVSRow(KernelRow):
+    """The diagnostics of one compiled IBVS step, read from its output row on demand."""
+
+    __slots__ = ("n", "current", "desired")
+    SCALE = kernels.IBVS.index("scale")
+
+    def __init__(self, out: np.ndarray, n: int, current: FeatureSet, desired: FeatureSet):
+        self.out, self.converged = out, bool(out[_CONVERGED] != 0.0)
+        self.n, self.current, self.desired = n, current, desired
+
+    def errors(self) -> dict[str, float]:
+        if self.current.n_lines or self.current.areas:  # the other groups only when present (rare for IBVS)
+            return self.current.error(self.desired).max_abs()
+        return {"point": kernels.IBVS.view(self.out).e_point, "angle": 0.0, "rho": 0.0, "area": 0.0}
+
+    def matrices(self) -> dict[str, MatrixReport]:
+        return {"L_x": MatrixReport((2 * self.n, 6), 6, kernels.IBVS.view(self.out).cond)}
 
 
 class ClassicalIBVS(ServoLaw):
@@ -35,24 +59,30 @@ class ClassicalIBVS(ServoLaw):
         per_axis = lim is not None and lim.rule == "per_axis"
         return (self.gains, np.inf if lim is None else lim.max_translation_m, np.inf if lim is None else lim.max_rotation_rad, per_axis, self.thresholds.point, kernels.MAX_COND)
 
+    def _params(self) -> tuple:
+        """:meth:`kernel_params`, rebuilt only when a setting changed (limits and thresholds
+        are frozen dataclasses; ``gains`` is compared by value, it is an array one may edit)."""
+        key = (self.limits, self.thresholds, self.gains.tobytes())
+        cached = self.__dict__.get("_params_cache")
+        if cached is None or cached[0] != key:
+            cached = self._params_cache = (key, self.kernel_params())
+        return cached[1]
+
     def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
         n = current.n_points
         if depth is None or n < 4 or (n, current.n_lines, current.areas) != (desired.n_points, desired.n_lines, desired.areas) or len(depth.points) != n:
             return None
         out = np.empty(kernels.IBVS.size)
-        kernels.ibvs_step(current.points, desired.points, depth.points, *self.kernel_params(), out)
-        if out[kernels.IBVS.index("status")] != kernels.STATUS_OK:
+        kernels.ibvs_step(current.points, desired.points, depth.points, *self._params(), out)
+        if out[_STATUS] != kernels.STATUS_OK:
             return None  # SVD path: ill-conditioned (or rank-deficient: it raises), or bad depths
         return self._result_from_kernel(out, n, current, desired)
 
     def _result_from_kernel(self, out: np.ndarray, n: int, current: FeatureSet, desired: FeatureSet) -> StepResult:
-        r = kernels.IBVS.view(out)
-        errors = {"point": r.e_point, "angle": 0.0, "rho": 0.0, "area": 0.0}
-        if current.n_lines or current.areas:  # the other groups only when present (rare for IBVS)
-            errors = current.error(desired).max_abs()
-        diag = StepDiagnostics(errors=errors)
-        diag.matrices["L_x"] = MatrixReport((2 * n, 6), 6, r.cond)
-        return self._finish(r.twist.copy(), r.scale, bool(r.converged), diag)
+        """A :class:`StepResult` whose diagnostics are read from the kernel row on demand
+        (:class:`IBVSRow`); the twist is a view of the fresh row."""
+        row = IBVSRow(out, n, current, desired)
+        return StepResult(out[_TWIST], StepDiagnostics.deferred(row), row.converged)
 
     def _command(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate, err: FeatureError, diag: StepDiagnostics) -> np.ndarray:
         L = point_L(current.points[:, 0], current.points[:, 1], depth.points)

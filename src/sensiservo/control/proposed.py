@@ -17,7 +17,7 @@ from ..features import FeatureSet, circular_mean
 from ..features.distance import distance_rows
 from ..features.point import point_rows
 from . import kernels
-from .base import MatrixReport, ServoLaw, StepDiagnostics, StepResult, pinv_columns3
+from .base import KernelRow, MatrixReport, ServoLaw, StepDiagnostics, StepResult, pinv_columns3
 from .depth import DepthEstimate
 from .errors import ServoInputError
 from .limits import StepLimits, Thresholds
@@ -32,6 +32,8 @@ __all__ = [
     "compensation",
     "position_step",
     "PartiallyDecoupledIBVS",
+    "ProposedRow",
+    "monitor_note",
 ]
 
 
@@ -129,6 +131,51 @@ def position_step(L_xsv_pinv: np.ndarray, e_points: np.ndarray, e_areas: np.ndar
     """
     e = np.concatenate([e_points.ravel(), e_areas + sign * S_w])
     return -gain * (L_xsv_pinv @ e)
+
+
+def monitor_note(n_caw: float, gain_w: float, gain0: float, monitor_limit: float) -> str:
+    """The monitor's message when it reduced ``lambda_w T_c`` from ``gain0`` to ``gain_w``."""
+    return f"|v_caw| = {1e3 * n_caw:.1f} mm > {1e3 * monitor_limit:.1f} mm: lambda_w T_c reduced from {gain0:.3g} to {gain_w:.3g}"
+
+
+_TWIST = slice(kernels.PROPOSED.index("twist"), kernels.PROPOSED.index("twist") + 6)
+_STATUS = kernels.PROPOSED.index("status")
+_CONVERGED = kernels.PROPOSED.index("converged")
+
+
+class ProposedRow(KernelRow):
+    """The diagnostics of one compiled proposed step, read from its output row on demand
+    (:meth:`StepDiagnostics.deferred`), with the law's gain and monitor limit of that step."""
+
+    __slots__ = ("sw", "n", "m", "k", "gain0", "monitor_limit")
+    SCALE = kernels.PROPOSED.index("scale")
+
+    def __init__(self, out: np.ndarray, sw: np.ndarray, n: int, m: int, k: int, gain0: float, monitor_limit: float | None):
+        self.out, self.converged = out, bool(out[_CONVERGED] != 0.0)
+        self.sw, self.n, self.m, self.k, self.gain0, self.monitor_limit = sw, n, m, k, gain0, monitor_limit
+
+    def errors(self) -> dict[str, float]:
+        r = kernels.PROPOSED.view(self.out)
+        return {"point": r.e_point, "angle": r.e_angle, "rho": r.e_rho, "area": r.e_area}
+
+    def matrices(self) -> dict[str, MatrixReport]:
+        cond, n = kernels.PROPOSED.view(self.out).cond, self.n
+        return {
+            "L_lw": MatrixReport((self.m, 3), 3, float(cond[0])),
+            "L_xv": MatrixReport((2 * n, 3), 3, float(cond[1])),
+            "L_xsv": MatrixReport((2 * n + self.k, 3), 3, float(cond[2])),
+        }
+
+    def parts(self) -> dict[str, np.ndarray]:
+        r = kernels.PROPOSED.view(self.out)
+        return {"w": r.w, "v_cap": r.v_cap, "v_caw": r.v_caw, "S_w": self.sw}
+
+    def gain_rotation(self) -> float:
+        return kernels.PROPOSED.view(self.out).gain
+
+    def monitor(self) -> list[str]:
+        r = kernels.PROPOSED.view(self.out)
+        return [monitor_note(r.n_caw, r.gain, self.gain0, self.monitor_limit)] if r.gain < self.gain0 else []
 
 
 LINE_ANGLES = ("directed", "undirected")
@@ -241,6 +288,16 @@ class PartiallyDecoupledIBVS(ServoLaw):
             PartiallyDecoupledIBVS._areas_cache[areas] = a
         return a
 
+    def _params(self) -> np.ndarray:
+        """:meth:`kernel_params`, rebuilt only when a setting changed (building the vector is
+        most of a compiled step's fixed cost). Thresholds and limits are frozen dataclasses,
+        so the tuple of settings tells every change."""
+        key = (self.gain_rotation, self.gain_translation, self.monitor_limit, self.area_rotation_sign, self.thresholds, self.limits, self.line_angles, self.derotate)
+        cached = self.__dict__.get("_params_cache")
+        if cached is None or cached[0] != key:
+            cached = self._params_cache = (key, self.kernel_params())
+        return cached[1]
+
     def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
         n, m, areas = current.n_points, current.n_lines, current.areas
         if (
@@ -254,37 +311,25 @@ class PartiallyDecoupledIBVS(ServoLaw):
             or (self.line_angles == "directed" and (current.directions is None or desired.directions is None))
         ):
             return None  # the reference path computes it, or raises the explicit error
+        cached = self.__dict__.get("_desired_areas")
+        if cached is None or cached[0] is not desired:  # a FeatureSet is immutable: its areas are too
+            cached = self._desired_areas = (desired, desired.area_values())
         out = np.empty(kernels.PROPOSED.size)
         sw = np.empty(len(areas))
         kernels.proposed_step(
-            current.points, current.oriented_lines, desired.points, desired.oriented_lines, desired.area_values(),
-            depth.points, depth.lines_z0, self.areas_array(areas), self.kernel_params(), out, sw,
+            current.points, current.oriented_lines, desired.points, desired.oriented_lines, cached[1],
+            depth.points, depth.lines_z0, self.areas_array(areas), self._params(), out, sw,
         )
-        if out[kernels.PROPOSED.index("status")] != kernels.STATUS_OK:
+        if out[_STATUS] != kernels.STATUS_OK:
             return None
         return self._result_from_kernel(out, sw, n, m, len(areas))
 
     def _result_from_kernel(self, out: np.ndarray, sw: np.ndarray, n: int, m: int, k: int) -> StepResult:
-        """A :class:`StepResult` with the reference's diagnostics from a kernel output row.
-
-        ``out`` must be fresh for this step: the twist and the parts are views into it."""
-        r = kernels.PROPOSED.view(out)
-        diag = StepDiagnostics(errors={"point": r.e_point, "angle": r.e_angle, "rho": r.e_rho, "area": r.e_area})
-        cond = r.cond
-        diag.matrices = {
-            "L_lw": MatrixReport((m, 3), 3, float(cond[0])),
-            "L_xv": MatrixReport((2 * n, 3), 3, float(cond[1])),
-            "L_xsv": MatrixReport((2 * n + k, 3), 3, float(cond[2])),
-        }
-        gain_w = r.gain
-        diag.gain_rotation = gain_w
-        if gain_w < self.gain_rotation:
-            diag.monitor.append(self._monitor_note(r.n_caw, gain_w))
-        diag.parts = {"w": r.w, "v_cap": r.v_cap, "v_caw": r.v_caw, "S_w": sw}
-        return self._finish(r.twist, r.scale, r.converged != 0.0, diag)
-
-    def _monitor_note(self, n_caw: float, gain_w: float) -> str:
-        return f"|v_caw| = {1e3 * n_caw:.1f} mm > {1e3 * self.monitor_limit:.1f} mm: lambda_w T_c reduced from {self.gain_rotation:.3g} to {gain_w:.3g}"
+        """A :class:`StepResult` with the reference's diagnostics, deferred, from a kernel
+        output row (:class:`ProposedRow`). ``out`` must be fresh for this step: the twist and
+        the parts are views into it."""
+        row = ProposedRow(out, sw, n, m, k, self.gain_rotation, self.monitor_limit)
+        return StepResult(out[_TWIST], StepDiagnostics.deferred(row), row.converged)
 
     def validate(self, current, desired, depth) -> None:
         super().validate(current, desired, depth)
@@ -321,7 +366,7 @@ class PartiallyDecoupledIBVS(ServoLaw):
             alpha = self.monitor_limit / n_caw  # v_caw is linear in w, so this is exactly "until it fits"
             w, v_caw = alpha * w, alpha * v_caw
             gain_w *= alpha
-            diag.monitor.append(self._monitor_note(n_caw, gain_w))
+            diag.monitor.append(monitor_note(n_caw, gain_w, self.gain_rotation, self.monitor_limit))
         v_cap, S_w = position(w)
         diag.gain_rotation = gain_w
         diag.parts.update(w=w, v_cap=v_cap, v_caw=v_caw, S_w=S_w)
