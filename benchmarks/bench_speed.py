@@ -1,6 +1,6 @@
 """Every speed figure of docs/performance.md, including the ones ``sensiservo bench --json``
 leaves out of its contract (reference paths, batched IBVS, full-frame vision, the batched
-world, the batched campaign engine, MVTB when installed).
+world, the batched campaign engine, ViSP and MVTB when installed).
 
     python benchmarks/bench_speed.py [--quick]
 

@@ -96,7 +96,7 @@ class StepDiagnostics:
     row instead (:meth:`deferred`): each field is built from it on first access, so a step
     whose diagnostics nobody reads costs no dicts, reports or strings (most of a compiled
     step's time was spent building them). Either way the fields are plain attributes with the
-    same values (``tests/test_kernels.py``).
+    same values (``tests/test_kernels.py``, ``tests/test_step_result.py``).
 
     >>> d = StepDiagnostics(errors={"point": 0.01})
     >>> d.limited, d.limit_scale, d.notes
