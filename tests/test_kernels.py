@@ -266,7 +266,7 @@ def test_scalar_helpers_equal_their_numpy_twins(rng):
         np.testing.assert_allclose(r, point_rows(np.array([x]), np.array([y]), 1 / z)[0], rtol=0, atol=1e-15)
         np.testing.assert_allclose(kernels._point_rotation_rates(x, y, *w), L_xw(np.array([[x, y]])) @ w, rtol=0, atol=1e-14)
         np.testing.assert_allclose(kernels._xv_transpose(x, y, 1 / z, *e), L_xv(np.array([[x, y]]), np.array([z])).T @ e, rtol=0, atol=1e-14)
-        np.testing.assert_allclose(kernels._lw_row(rho, theta), L_lw(np.array([[rho, theta]]))[0, :2], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(kernels._lw_row(rho, np.cos(theta), np.sin(theta)), L_lw(np.array([[rho, theta]]))[0, :2], rtol=0, atol=1e-15)
         np.testing.assert_allclose(kernels._line_error(rho, theta, rho_d, theta_d, True, 0.0), line_difference([rho, theta], [rho_d, theta_d]), rtol=0, atol=1e-15)
         Lc, Ld = np.column_stack([rng.uniform(-0.6, 0.6, 4), rng.uniform(-np.pi, np.pi, 4)]), np.column_stack([rng.uniform(-0.6, 0.6, 4), rng.uniform(-np.pi, np.pi, 4)])
         mu = kernels._angle_mean(Lc, Ld)

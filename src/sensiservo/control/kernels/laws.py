@@ -50,13 +50,16 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
     e_rho = 0.0
     g00 = g01 = g02 = g11 = g12 = 0.0
     b0 = b1 = b2 = 0.0
+    cs = np.empty((m, 2))  # cos, sin of every line angle: the L_lw rows and the area rows use them
     undirected = prm[K_UNDIRECTED] != 0.0
     mu = _angle_mean(L, Ld)  # the lines' common rotation about the optical axis
     for j in range(m):
         drho, dth = _line_error(L[j, 0], L[j, 1], Ld[j, 0], Ld[j, 1], undirected, mu)
         e_angle = max(e_angle, abs(dth))
         e_rho = max(e_rho, abs(drho))
-        r0, r1 = _lw_row(L[j, 0], L[j, 1])  # row of L_lw (eq. 19): [r0, r1, -1]
+        cs[j, 0] = math.cos(L[j, 1])
+        cs[j, 1] = math.sin(L[j, 1])
+        r0, r1 = _lw_row(L[j, 0], cs[j, 0], cs[j, 1])  # row of L_lw (eq. 19): [r0, r1, -1]
         tgt = -gain_w * dth
         g00 += r0 * r0
         g01 += r0 * r1
@@ -136,7 +139,7 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
         d0 = 0.0
         for h in range(2):
             jl = areas[a, 1 + h]
-            d, r0, r1, r2, r3, r4 = _distance_row(x, y, iz, L[jl, 0], math.cos(L[jl, 1]), math.sin(L[jl, 1]), 1.0 / Zl[jl])
+            d, r0, r1, r2, r3, r4 = _distance_row(x, y, iz, L[jl, 0], cs[jl, 0], cs[jl, 1], 1.0 / Zl[jl])
             if h == 0:
                 d0 = d
                 Ls[a, 0], Ls[a, 1], Ls[a, 2], Ls[a, 3], Ls[a, 4] = r0, r1, r2, r3, r4

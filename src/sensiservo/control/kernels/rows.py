@@ -42,10 +42,11 @@ def _xv_transpose(x, y, iz, ex, ey):
 
 
 @_jit
-def _lw_row(rho, theta):
-    """The first two entries of a row of eq. (19), ``[-rho cos, -rho sin, -1]``. NumPy twin:
-    ``control.proposed.L_lw``."""
-    return -rho * math.cos(theta), -rho * math.sin(theta)
+def _lw_row(rho, c, s):
+    """The first two entries of a row of eq. (19), ``[-rho cos, -rho sin, -1]``, from the line's
+    ``rho`` and the cosine and sine of its angle (computed once per step: the area rows need
+    them too). NumPy twin: ``control.proposed.L_lw``."""
+    return -rho * c, -rho * s
 
 
 @_jit
