@@ -2,7 +2,9 @@
 
 The image is rendered with the *true* camera; the controller extracts features with the camera
 it *believes* (calibration errors of a scenario). The previous frame's features are passed to
-the extractor for identity and its local search.
+the extractor for identity and its local search. A :class:`~sensiservo.sim.scene.MarkerTarget`
+is measured by the marker detector instead (``vision.markers``, every frame on the full image):
+the marker's printed corners are A-D whatever the rotation, no identity from the previous frame.
 """
 
 from __future__ import annotations
@@ -15,9 +17,10 @@ from spatialmath import SE3
 from ..features import FeatureSet
 from ..vision import Camera
 from ..vision.extract import ExtractParams, extract, track
+from ..vision.markers import detect_markers
 from .sensors import Observation, true_border_px
 from .render import RenderSettings, render
-from .scene import RectangleTarget
+from .scene import MarkerTarget, RectangleTarget
 
 __all__ = ["ImageSensor"]
 
@@ -50,6 +53,8 @@ class ImageSensor:
         if self.keep_images:
             self.images.append(img)
         cam = self.believed or self.camera
+        if isinstance(target, MarkerTarget):
+            return self._observe_marker(target, img, cam, border)
         guess = cam.project(hint) if hint is not None else (cam.project(self._previous.points) if self._previous is not None else None)
         if guess is not None:  # track falls back to the full pipeline itself, and says so
             ex = track(img, cam, guess, previous=self._previous, params=self.params, fallback=True)
@@ -63,3 +68,12 @@ class ImageSensor:
             return Observation(None, ex.reason, border)
         self._previous = ex.features
         return Observation(ex.features, None, border, ex.corners_px, (self.camera.width, self.camera.height))
+
+    def _observe_marker(self, target: MarkerTarget, img: np.ndarray, cam: Camera, border: float) -> Observation:
+        self.n_full += 1
+        found = [m for m in detect_markers(img, target.family, cam) if m.id == target.marker_id]
+        if not found:
+            return Observation(None, f"marker {target.family} id {target.marker_id} not found", border)
+        uv = found[0].corners_px
+        fs = FeatureSet.from_corners(cam.normalize(uv), areas=target.areas)
+        return Observation(fs, None, border, uv, (self.camera.width, self.camera.height))

@@ -51,7 +51,9 @@ import numpy as np
 from spatialmath import SE3
 
 from ..vision import Camera
-from .scene import RectangleTarget
+from .clutter import clutter_layout, draw_clutter, shadow_factor
+from .scene import MarkerTarget, RectangleTarget
+from .texture import Texture, paint_grid
 
 __all__ = ["RenderSettings", "render", "pixel_footprint_m"]
 
@@ -181,157 +183,6 @@ def pixel_footprint_m(T_tc: SE3, camera: Camera, point=(0.0, 0.0)) -> tuple[floa
     return float(np.linalg.norm(Ji[0])), float(np.linalg.norm(Ji[1]))
 
 
-def _coverage(centres: np.ndarray, lo: float, hi: float, b: float) -> np.ndarray:
-    """Fraction of the box ``[c - b/2, c + b/2]`` inside ``[lo, hi]`` for every centre ``c``."""
-    c = (np.minimum(centres + b / 2, hi) - np.maximum(centres - b / 2, lo)) / b
-    c[c > 1.0 - 1e-9] = 1.0  # full texels exactly 1 (rounding would make them "partial")
-    c[c < 1e-9] = 0.0
-    return c
-
-
-class _Texture:
-    """A uint8 texture of the board region ``[X0, X0 + (nx-1) tau] x [Y0, ...]`` (texel centres)."""
-
-    def __init__(self, X0: float, Y0: float, tau: float, nx: int, ny: int, fill: float):
-        self.X0, self.Y0, self.tau = X0, Y0, tau
-        self.img = np.full((ny, nx), int(round(fill)), dtype=np.uint8)
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.img.shape
-
-    def to_texel(self, XY: np.ndarray) -> np.ndarray:
-        return (np.asarray(XY, dtype=float) - [self.X0, self.Y0]) / self.tau
-
-    def paint_box(self, x_lo, x_hi, y_lo, y_hi, value: float, base: float, bx: float, by: float) -> None:
-        """Paint the axis-aligned box with exact box-filter anti-aliasing over ``base``."""
-        ny, nx = self.img.shape
-        c0 = max(int(np.ceil((x_lo - bx / 2 - self.X0) / self.tau)), 0)
-        c1 = min(int(np.floor((x_hi + bx / 2 - self.X0) / self.tau)), nx - 1)
-        r0 = max(int(np.ceil((y_lo - by / 2 - self.Y0) / self.tau)), 0)
-        r1 = min(int(np.floor((y_hi + by / 2 - self.Y0) / self.tau)), ny - 1)
-        if c1 < c0 or r1 < r0:
-            return
-        cx = _coverage(self.X0 + self.tau * np.arange(c0, c1 + 1), x_lo, x_hi, bx)
-        cy = _coverage(self.Y0 + self.tau * np.arange(r0, r1 + 1), y_lo, y_hi, by)
-        block = self.img[r0 : r1 + 1, c0 : c1 + 1]
-        fx, fy = np.flatnonzero(cx >= 1.0), np.flatnonzero(cy >= 1.0)
-        if fx.size and fy.size:  # the fully covered interior (contiguous: the coverage is unimodal)
-            block[fy[0] : fy[-1] + 1, fx[0] : fx[-1] + 1] = int(round(value))
-        dv = value - base
-        for r in np.flatnonzero(cy < 1.0):
-            block[r, :] = np.rint(base + dv * cy[r] * cx).astype(np.uint8)
-        for c in np.flatnonzero(cx < 1.0):
-            block[:, c] = np.rint(base + dv * cy * cx[c]).astype(np.uint8)
-
-
-# ---------------------------------------------------------------------------------------------
-# Clutter (laid out once per seed, in metres on the board)
-# ---------------------------------------------------------------------------------------------
-
-_LETTERS = "ABCDEFGHKLMNPRSTUVXYZ0123456789"
-
-
-@lru_cache(maxsize=16)
-def _clutter_layout(seed: int, board: tuple[float, float], rect: tuple[float, float], margin: float, rect_gray: float):
-    rng = np.random.default_rng(seed)
-    bw, bh = board
-    rw, rh = rect
-    items: list[tuple] = []
-
-    def outside(x0, y0, x1, y1):  # the bbox avoids the rectangle grown by the margin, and stays on the board
-        inside_board = x0 > -bw / 2 + 0.01 and x1 < bw / 2 - 0.01 and y0 > -bh / 2 + 0.01 and y1 < bh / 2 - 0.01
-        clear = x1 < -rw / 2 - margin or x0 > rw / 2 + margin or y1 < -rh / 2 - margin or y0 > rh / 2 + margin
-        return inside_board and clear
-
-    def inside(x0, y0, x1, y1):
-        m = margin + 0.004
-        return x0 > -rw / 2 + m and x1 < rw / 2 - m and y0 > -rh / 2 + m and y1 < rh / 2 - m
-
-    def place(test, half_w, half_h, tries=200):
-        for _ in range(tries):
-            x, y = rng.uniform(-bw / 2, bw / 2), rng.uniform(-bh / 2, bh / 2)
-            if test(x - half_w, y - half_h, x + half_w, y + half_h):
-                return x, y
-        return None
-
-    for _ in range(60):  # dark dots of various sizes
-        r = rng.uniform(0.0015, 0.008)
-        p = place(outside, r, r)
-        if p:
-            items.append(("circle", p, r, rng.uniform(10, 120)))
-    for _ in range(10):  # handwriting-like text
-        n = int(rng.integers(3, 9))
-        text = "".join(rng.choice(list(_LETTERS), n))
-        hgt = rng.uniform(0.012, 0.035)
-        wid = 0.75 * hgt * n
-        p = place(outside, wid / 2 + 0.004, hgt / 2 + 0.004)
-        if p:
-            items.append(("text", (p[0] - wid / 2, p[1] + hgt / 2), text, hgt, rng.uniform(0.08, 0.16) * hgt, rng.uniform(20, 90)))
-    for _ in range(8):  # pen strokes (polylines)
-        k = int(rng.integers(2, 5))
-        p = place(outside, 0.06, 0.06)
-        if p:
-            pts = np.asarray(p) + np.cumsum(rng.uniform(-0.04, 0.04, (k, 2)), axis=0)
-            lo, hi = pts.min(axis=0) - 0.003, pts.max(axis=0) + 0.003
-            if outside(lo[0], lo[1], hi[0], hi[1]):
-                items.append(("stroke", pts, rng.uniform(0.001, 0.003), rng.uniform(20, 80)))
-    for _ in range(3):  # small dark squares (magnets, stickers): quadrilaterals that are not the target
-        s = rng.uniform(0.02, 0.05)
-        p = place(outside, s, s)
-        if p:
-            a = rng.uniform(0, np.pi / 2)
-            c, sn = np.cos(a) * s / 2, np.sin(a) * s / 2
-            quad = np.asarray(p) + np.array([[-c + sn, -sn - c], [c + sn, sn - c], [c - sn, sn + c], [-c - sn, -sn + c]])
-            items.append(("poly", quad, rng.uniform(rect_gray, rect_gray + 30)))
-    for _ in range(14):  # lighter marks inside the rectangle (scratches, a label, reflections)
-        r = rng.uniform(0.002, 0.01)
-        p = place(inside, r, r)
-        if p:
-            items.append(("circle", p, r, rng.uniform(rect_gray + 30, rect_gray + 110)))
-    text = "".join(rng.choice(list(_LETTERS), 5))  # a light label at the centre
-    hgt = 0.02
-    wid = 0.75 * hgt * len(text)
-    if inside(-wid / 2, -hgt / 2, wid / 2, hgt / 2):
-        items.append(("text", (-wid / 2, hgt / 2), text, hgt, 0.003, min(rect_gray + 120, 255)))
-    # shadow band: a direction and an offset
-    band = (rng.uniform(0, np.pi), rng.uniform(-0.1, 0.1), rng.uniform(0.08, 0.2), rng.uniform(0.005, 0.02))
-    return tuple(items), band
-
-
-def _draw_clutter(tex: _Texture, items) -> None:
-    ny, nx = tex.shape
-    S = 16  # 4 fractional bits
-    lt = cv2.LINE_AA
-    for it in items:
-        kind = it[0]
-        if kind == "circle":
-            (x, y), r, g = it[1], it[2], it[3]
-            c = tex.to_texel([x, y])
-            rr = r / tex.tau
-            if -rr < c[0] < nx + rr and -rr < c[1] < ny + rr:
-                cv2.circle(tex.img, (int(round(c[0] * S)), int(round(c[1] * S))), max(int(round(rr * S)), 1), int(g), -1, lt, 4)
-        elif kind in ("stroke", "poly"):
-            pts = tex.to_texel(it[1])
-            if pts[:, 0].max() < 0 or pts[:, 0].min() > nx or pts[:, 1].max() < 0 or pts[:, 1].min() > ny:
-                continue
-            p = np.round(pts * S).astype(np.int32).reshape(-1, 1, 2)
-            if kind == "stroke":
-                th = max(int(round(it[2] / tex.tau)), 1)
-                cv2.polylines(tex.img, [p], False, int(it[3]), th, lt, 4)
-            else:
-                cv2.fillPoly(tex.img, [p], int(it[2]), lt, 4)
-        elif kind == "text":
-            (x, y), text, hgt, thick, g = it[1], it[2], it[3], it[4], it[5]
-            o = tex.to_texel([x, y])
-            h_tex = hgt / tex.tau
-            if o[0] > nx or o[1] < 0 or o[1] - h_tex > ny or o[0] + 0.8 * h_tex * len(text) < 0:
-                continue
-            font = cv2.FONT_HERSHEY_SIMPLEX
-            (_, h1), _ = cv2.getTextSize(text, font, 1.0, 1)
-            cv2.putText(tex.img, text, (int(round(o[0])), int(round(o[1]))), font, h_tex / h1, int(g), max(int(round(thick / tex.tau)), 1), lt)
-
-
 # ---------------------------------------------------------------------------------------------
 # The renderer
 # ---------------------------------------------------------------------------------------------
@@ -392,17 +243,21 @@ def render(
             tau *= scale
             n = np.ceil((hi - lo) / tau).astype(int) + 1
         bX, bY = max(bX, tau), max(bY, tau)
-        tex = _Texture(lo[0], lo[1], tau, int(n[0]), int(n[1]), bg)
+        tex = Texture(lo[0], lo[1], tau, int(n[0]), int(n[1]), bg)
         tex.paint_box(-bw / 2, bw / 2, -bh / 2, bh / 2, settings.board_gray, bg, bX, bY)
         w2, h2 = target.width / 2, target.height / 2
-        tex.paint_box(-w2, w2, -h2, h2, settings.rect_gray, settings.board_gray, bX, bY)
+        marker = isinstance(target, MarkerTarget)
+        if marker:  # its cells at rect_gray / board_gray, the same exact coverage as the rectangle's
+            paint_grid(tex, target.cells(), w2, settings.rect_gray, settings.board_gray, bX, bY)
+        else:
+            tex.paint_box(-w2, w2, -h2, h2, settings.rect_gray, settings.board_gray, bX, bY)
         band = None
         if settings.clutter or settings.shadow > 0:
-            items, band = _clutter_layout(
-                int(settings.clutter_seed), (bw, bh), (target.width, target.height), float(settings.clutter_margin_m), float(settings.rect_gray)
+            items, band = clutter_layout(
+                int(settings.clutter_seed), (bw, bh), (target.width, target.height), float(settings.clutter_margin_m), float(settings.rect_gray), not marker
             )
             if settings.clutter:
-                _draw_clutter(tex, items)
+                draw_clutter(tex, items)
 
         A = np.array([[1 / tau, 0, -lo[0] / tau], [0, 1 / tau, -lo[1] / tau], [0, 0, 1]])
         M = A @ G  # normalized image -> texel coordinates
@@ -413,7 +268,7 @@ def render(
         img = cv2.remap(tex.img, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=int(round(bg)))
         img = img.astype(np.float32)
         if settings.shadow > 0:
-            img *= _shadow_factor(maps, tex, band, settings.shadow)
+            img *= shadow_factor(maps, tex, band, settings.shadow)
 
     if settings.gradient > 0:
         img *= _gain_map(camera.width, camera.height, float(settings.gradient), float(settings.gradient_angle_deg))
@@ -426,14 +281,3 @@ def render(
     np.clip(img, 0.0, 255.0, out=img)
     img += 0.5
     return img.astype(np.uint8)
-
-
-def _shadow_factor(maps: np.ndarray, tex: _Texture, band, depth: float) -> np.ndarray:
-    """Multiplicative gain of a soft straight shadow band on the board, per output pixel."""
-    angle, offset, width, soft = band
-    c, s = np.float32(np.cos(angle)), np.float32(np.sin(angle))
-    # signed distance (m) of the plane point from the band's centre line
-    d = (maps[..., 0] * np.float32(tex.tau) + np.float32(tex.X0)) * c + (maps[..., 1] * np.float32(tex.tau) + np.float32(tex.Y0)) * s
-    d -= np.float32(offset)
-    inside = np.clip((np.float32(width / 2) - np.abs(d)) / np.float32(soft) + np.float32(0.5), 0, 1)
-    return np.float32(1.0) - np.float32(depth) * inside

@@ -4,7 +4,7 @@ paper's experiment (§IV). Units at this edge are mm and degrees; inside, SI.
 The field names are a contract (see the README)::
 
     seed = 2017
-    [target]   width_mm, height_mm
+    [target]   width_mm, height_mm; or kind = "marker", family, id, side_mm   (a fiducial marker, vision.markers)
     [camera]   width_px, height_px, fx, fy, cx, cy, distortion = [k1, k2, p1, p2], pixel_noise_px
     [desired]  distance_mm, pose_mm_deg = [x, y, z, rx, ry, rz]   (optional)
     [initial]  offset_mm_deg = [dx, dy, dz, rx, ry, rz]
@@ -29,12 +29,12 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from spatialmath import SE3
 
 from ..control import Thresholds
 from ..vision import Camera
-from .scene import PAPER_DESIRED_CORNERS, RectangleTarget, offset_pose
+from .scene import PAPER_DESIRED_CORNERS, MarkerTarget, RectangleTarget, offset_pose
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "paper_desired_pose", "PAPER_INITIAL_OFFSET"]
 
@@ -57,8 +57,35 @@ class _Section(BaseModel):
 
 
 class TargetCfg(_Section):
+    kind: Literal["rectangle", "marker"] = Field("rectangle", description="a dark rectangle, or a fiducial marker (its corners are A-D)")
     width_mm: float = Field(327.5, gt=0, le=5000, description="rectangle width (mm)")
     height_mm: float = Field(200.0, gt=0, le=5000, description="rectangle height (mm)")
+    family: str = Field("tag36h11", description="marker family (kind = 'marker'): sensiservo.vision.markers.FAMILIES")
+    id: int = Field(0, ge=0, description="marker id in its family (kind = 'marker')")
+    side_mm: float = Field(200.0, gt=0, le=5000, description="marker side, its outer black border (mm) (kind = 'marker')")
+
+    @field_validator("family")
+    @classmethod
+    def _family(cls, v):
+        from ..vision.markers import FAMILIES
+
+        if v not in FAMILIES:
+            raise ValueError(f"unknown marker family {v!r}; choose from {', '.join(FAMILIES)}")
+        return v
+
+    @model_validator(mode="after")
+    def _kind(self):
+        from ..vision.markers import marker_count
+
+        given = self.model_fields_set
+        if self.kind == "rectangle" and given & {"family", "id", "side_mm"}:
+            raise ValueError(f"{', '.join(sorted(given & {'family', 'id', 'side_mm'}))}: only for kind = 'marker'")
+        if self.kind == "marker":
+            if given & {"width_mm", "height_mm"}:
+                raise ValueError("a marker is square: give side_mm, not width_mm / height_mm")
+            if self.id >= marker_count(self.family):
+                raise ValueError(f"marker id {self.id} is not in {self.family} (ids 0-{marker_count(self.family) - 1})")
+        return self
 
 
 class CameraCfg(_Section):
@@ -166,7 +193,11 @@ class Scenario(_Section):
 
     # -- what the world is -------------------------------------------------------------------
     def rectangle(self) -> RectangleTarget:
-        return RectangleTarget(self.target.width_mm * 1e-3, self.target.height_mm * 1e-3)
+        """The target: a :class:`RectangleTarget`, or a :class:`MarkerTarget` (one, with corners A-D)."""
+        t = self.target
+        if t.kind == "marker":
+            return MarkerTarget.square(t.side_mm * 1e-3, t.family, t.id)
+        return RectangleTarget(t.width_mm * 1e-3, t.height_mm * 1e-3)
 
     def true_camera(self) -> Camera:
         return self.camera.camera()
@@ -189,6 +220,8 @@ class Scenario(_Section):
         if self.desired.pose_mm_deg is not None:
             p = np.asarray(self.desired.pose_mm_deg, float)
             return SE3.Rt(SE3.EulerVec(np.radians(p[3:])).R, p[:3] * 1e-3)
+        if self.target.kind == "marker":  # Table II is the paper's rectangle: a marker is seen straight on
+            return SE3.Trans(0, 0, -self.desired.distance_mm * 1e-3)
         return paper_desired_pose(self.rectangle(), self.desired.distance_mm * 1e-3)
 
     def initial_pose(self) -> SE3:

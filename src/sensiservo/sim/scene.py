@@ -23,7 +23,7 @@ from spatialmath import SE3
 from ..control.depth import DepthEstimate
 from ..features import RECTANGLE_AREAS, FeatureSet, line_depths
 
-__all__ = ["RectangleTarget", "offset_pose", "pose_error_mm_deg", "PAPER_DESIRED_CORNERS"]
+__all__ = ["RectangleTarget", "MarkerTarget", "offset_pose", "pose_error_mm_deg", "PAPER_DESIRED_CORNERS"]
 
 # Table II of the paper: desired corners A, B, C, D on the normalized plane.
 PAPER_DESIRED_CORNERS = np.array([[-0.3188, -0.1846], [0.3608, -0.1958], [0.3689, 0.2189], [-0.3148, 0.2338]])
@@ -65,6 +65,38 @@ class RectangleTarget:
         Q = np.roll(P, -1, axis=0)
         z0, lt = line_depths(fs.lines, P, (Q - P) / np.linalg.norm(Q - P, axis=1, keepdims=True))
         return DepthEstimate(P[:, 2].copy(), z0, lt)
+
+
+@dataclass(frozen=True)
+class MarkerTarget(RectangleTarget):
+    """A square fiducial marker (``vision.markers``) of side ``width`` = ``height`` (m), drawn
+    dark on the board: its corners top-left, top-right, bottom-right, bottom-left as printed
+    are A, B, C, D, so the features and every law are those of a square rectangle target; the
+    image sensor finds it with the marker detector, which knows which corner is which at any
+    rotation.
+
+    >>> MarkerTarget.square(0.2, "tag36h11", 5).corners()[0].tolist()
+    [-0.1, -0.1, 0.0]
+    """
+
+    family: str = "tag36h11"
+    marker_id: int = 0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.width != self.height:
+            raise ValueError(f"MarkerTarget: a marker is square, got {self.width} x {self.height} m")
+        self.cells()  # an unknown family or id fails here, not at the first frame
+
+    @classmethod
+    def square(cls, side_m: float, family: str = "tag36h11", marker_id: int = 0) -> "MarkerTarget":
+        return cls(side_m, side_m, family=family, marker_id=marker_id)
+
+    def cells(self) -> np.ndarray:
+        """The marker's cells with its border, True = dark, row 0 at the top (target y down)."""
+        from ..vision.markers import marker_cells
+
+        return marker_cells(self.family, self.marker_id)
 
 
 def offset_pose(T_desired: SE3, offset_mm_deg) -> SE3:
