@@ -83,7 +83,7 @@ def main() -> None:
                 if not hit:
                     missed[mode] += 1
                     continue
-                for s in (0.0, 0.5):  # OpenCV's corners are at pixel boundaries' counts; +0.5: pixel centres
+                for s in (0.0, 0.5):  # as they come, and minus half a pixel (AprilTag puts pixel centres at +0.5)
                     theirs[(mode, s)].append(np.linalg.norm(hit[0] - s - truth, axis=1))
     print(f"{n} images ({len(FAMS)} families x {a.poses} poses), 4 corners each; corner error vs the true projection")
     print(f"  detect_markers (edge-line fit)      {stats(ours)}  missed {missed['ours']}")

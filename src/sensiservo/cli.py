@@ -177,6 +177,57 @@ def features(
 
 
 @app.command()
+def markers(
+    image: Path = typer.Argument(..., help="image file (PNG, JPEG, PGM, ...)"),
+    family: str = typer.Option("tag36h11", "--family", help="tag16h5 | tag25h9 | tag36h10 | tag36h11 | an ArUco dictionary (4x4_50 ... 7x7_1000, aruco_original, aruco_mip_36h12)"),
+    camera: Path | None = typer.Option(None, "--camera", help="camera TOML (as for `features`): the edge fit follows its distortion; default: no distortion, any image size"),
+    as_json: bool = typer.Option(False, "--json", help='print exactly {"markers": [{"family", "id", "corners_px"}]} on stdout'),
+) -> None:
+    """Find the fiducial markers of a family in an image: id and sub-pixel corners (top-left, top-right, bottom-right, bottom-left as printed)."""
+    import cv2
+
+    from .vision import Camera
+    from .vision.markers import MarkerError, detect_markers, dictionary, to_json_dict
+
+    try:
+        dictionary(family)
+    except MarkerError as e:
+        _fail(str(e))
+    if not image.is_file():
+        _fail(f"no such image file: {image}")
+    img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        _fail(f"cannot read {image} as an image")
+    if img.dtype != "uint8":  # 16-bit PNG/PGM: scale to 8 bits, the detector works on uint8
+        img = cv2.convertScaleAbs(img, alpha=255.0 / max(1, int(img.max())))
+    cam = None
+    if camera is not None:
+        try:
+            cam = Camera.from_toml(camera)
+        except (ValueError, OSError) as e:
+            _fail(f"camera file {camera}: {e}")
+        if (img.shape[1], img.shape[0]) != (cam.width, cam.height):
+            _fail(f"the image is {img.shape[1]}x{img.shape[0]} px but the camera is {cam.width}x{cam.height}")
+    try:
+        found = detect_markers(img, family, cam)
+    except ValueError as e:  # an image layout the detector does not take (e.g. 2 channels)
+        _fail(f"{image}: {e}")
+    if as_json:
+        sys.stdout.write(json.dumps(to_json_dict(found)) + "\n")
+        return
+    console = Console()
+    if not found:
+        console.print(f"[bold red]not found:[/] no {family} marker in {image.name}")
+        raise typer.Exit(code=1)
+    t = Table(title=f"{image.name}: {len(found)} {family} marker(s)")
+    for c in ("id", "top-left (u, v)", "top-right", "bottom-right", "bottom-left"):
+        t.add_column(c, justify="right")
+    for m in found:
+        t.add_row(str(m.id), *(f"{u:.2f}, {v:.2f}" for u, v in m.corners_px))
+    console.print(t)
+
+
+@app.command()
 def campaign(
     trials: int | None = typer.Option(None, help="number of trials, random initial poses (default 100)"),
     methods: str | None = typer.Option(None, help="comma-separated list of proposed, 2.5d, ibvs, pbvs, or all (the paper's three; the default)"),

@@ -88,7 +88,10 @@ def paint_grid(tex: Texture, dark_cells: np.ndarray, half_side: float, value: fl
     edges = np.linspace(-half_side, half_side, n + 1)
     xs = tex.X0 + tex.tau * np.arange(c0, c1 + 1)
     ys = tex.Y0 + tex.tau * np.arange(r0, r1 + 1)
-    Cx = np.stack([coverage(xs, edges[k], edges[k + 1], bx) for k in range(n)])  # (n, cols)
-    Cy = np.stack([coverage(ys, edges[k], edges[k + 1], by) for k in range(n)])  # (n, rows)
-    dark = Cy.T @ D @ Cx
-    tex.img[r0 : r1 + 1, c0 : c1 + 1] = np.rint(base + (value - base) * np.clip(dark, 0.0, 1.0)).astype(np.uint8)
+    # float32: the values end as uint8, and the block can hold millions of texels
+    Cx = np.stack([coverage(xs, edges[k], edges[k + 1], bx) for k in range(n)]).astype(np.float32)  # (n, cols)
+    Cy = np.stack([coverage(ys, edges[k], edges[k + 1], by) for k in range(n)]).astype(np.float32)  # (n, rows)
+    g = Cy.T @ (D.astype(np.float32) * np.float32(value - base)) @ Cx  # the grey-level change, texel by texel
+    g += np.float32(base + 0.5)  # + 0.5 and truncation: rounding (g >= 0)
+    np.clip(g, 0, 255, out=g)
+    tex.img[r0 : r1 + 1, c0 : c1 + 1] = g.astype(np.uint8)

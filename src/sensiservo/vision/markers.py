@@ -107,7 +107,7 @@ def _refine_params(corners_px: np.ndarray, cells: int) -> RefineParams:
     side = float(np.min(np.linalg.norm(corners_px - np.roll(corners_px, -1, axis=0), axis=1)))
     cell = side / cells
     W = float(np.clip(0.9 * cell, 2.0, 8.0))
-    return RefineParams(profile_halfwidth_px=W, centroid_halfwidth_px=min(4.0, W / 2), corner_margin_px=min(12.0, cell), min_side_px=4.0 * cells)
+    return RefineParams(profile_halfwidth_px=W, centroid_halfwidth_px=min(4.0, W / 2), corner_margin_px=min(12.0, cell), min_side_px=2.0 * cells)
 
 
 def detect_markers(image: np.ndarray, family: str = "tag36h11", camera: Camera | None = None) -> list[Marker]:
