@@ -4,6 +4,7 @@ marker, no false markers, the marker target in a scenario and in the image-mode 
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -12,9 +13,10 @@ from spatialmath import SE3
 
 from sensiservo.control import PartiallyDecoupledIBVS, TriangulationDepthEstimator
 from sensiservo.sim import IdealMover, RectangleTarget, run_loop
+from sensiservo.sim.experiment import make_law
 from sensiservo.sim.image_sensor import ImageSensor
 from sensiservo.sim.render import RenderSettings, render
-from sensiservo.sim.scenario import ScenarioError, load_scenario
+from sensiservo.sim.scenario import Scenario, ScenarioError, load_scenario
 from sensiservo.sim.scene import MarkerTarget
 from sensiservo.vision import Camera
 from sensiservo.vision.markers import FAMILIES, MarkerError, detect_markers, dictionary, marker_cells
@@ -143,18 +145,21 @@ def write(tmp_path, text):
 
 
 def test_marker_scenario(tmp_path):
-    sc = load_scenario("examples/scenarios/marker.toml")
+    sc = load_scenario(Path(__file__).parent.parent / "examples" / "scenarios" / "marker.toml")
     tgt = sc.rectangle()
     assert isinstance(tgt, MarkerTarget) and (tgt.family, tgt.marker_id, tgt.width) == ("tag36h11", 7, 0.2)
     np.testing.assert_allclose(sc.desired_pose().t, [0, 0, -0.8])  # straight on at distance_mm
+    assert Scenario.model_validate(sc.model_dump(mode="json")) == sc  # a saved scenario (campaign.json) reads back
+    assert make_law("pbvs", sc).target_width == 0.2  # PBVS's model is the marker, not the default rectangle
     base = "[desired]\ndistance_mm = 800\n[initial]\noffset_mm_deg = [0, 0, -100, 0, 0, 30]\n[target]\n"
     for text, needle in [
-        ("kind = 'marker'\nfamily = 'tag37h11'\n", "choose from 4x4_50"),
-        ("kind = 'marker'\nfamily = 'tag16h5'\nid = 30\n", "ids 0-29"),
-        ("kind = 'marker'\nwidth_mm = 100\n", "side_mm, not width_mm"),
+        ("kind = 'marker'\nfamily = 'tag37h11'\nid = 0\nside_mm = 200\n", "choose from 4x4_50"),
+        ("kind = 'marker'\nfamily = 'tag16h5'\nid = 30\nside_mm = 200\n", "ids 0-29"),
+        ("kind = 'marker'\nfamily = 'tag16h5'\nid = 3\nside_mm = 200\nwidth_mm = 100\n", "side_mm, not width_mm"),
+        ("kind = 'marker'\nfamily = 'tag16h5'\n", "needs id, side_mm"),
         ("family = 'tag16h5'\n", "only for kind = 'marker'"),
         ("kind = 'qr'\n", "target.kind"),
-        ("kind = 'marker'\nside_mm = -5\n", "target.side_mm"),
+        ("kind = 'marker'\nfamily = 'tag16h5'\nid = 3\nside_mm = -5\n", "target.side_mm"),
     ]:
         with pytest.raises(ScenarioError, match=needle):
             load_scenario(write(tmp_path, base + text))

@@ -53,7 +53,8 @@ def make_law(method: str, sc: Scenario) -> ServoLaw:
     if method == "2.5d":
         return HybridVS(desired_distance=sc.desired.distance_mm * 1e-3, **kw)
     if method == "pbvs":
-        return PBVS(target_width=sc.target.width_mm * 1e-3, target_height=sc.target.height_mm * 1e-3, **kw)
+        tgt = sc.rectangle()  # a marker's side, not the rectangle fields
+        return PBVS(target_width=tgt.width, target_height=tgt.height, **kw)
     raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
 
 

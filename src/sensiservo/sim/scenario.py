@@ -60,16 +60,16 @@ class TargetCfg(_Section):
     kind: Literal["rectangle", "marker"] = Field("rectangle", description="a dark rectangle, or a fiducial marker (its corners are A-D)")
     width_mm: float = Field(327.5, gt=0, le=5000, description="rectangle width (mm)")
     height_mm: float = Field(200.0, gt=0, le=5000, description="rectangle height (mm)")
-    family: str = Field("tag36h11", description="marker family (kind = 'marker'): sensiservo.vision.markers.FAMILIES")
-    id: int = Field(0, ge=0, description="marker id in its family (kind = 'marker')")
-    side_mm: float = Field(200.0, gt=0, le=5000, description="marker side, its outer black border (mm) (kind = 'marker')")
+    family: str | None = Field(None, description="marker family (kind = 'marker'): sensiservo.vision.markers.FAMILIES")
+    id: int | None = Field(None, ge=0, description="marker id in its family (kind = 'marker')")
+    side_mm: float | None = Field(None, gt=0, le=5000, description="marker side, its outer black border (mm) (kind = 'marker')")
 
     @field_validator("family")
     @classmethod
     def _family(cls, v):
         from ..vision.markers import FAMILIES
 
-        if v not in FAMILIES:
+        if v is not None and v not in FAMILIES:
             raise ValueError(f"unknown marker family {v!r}; choose from {', '.join(FAMILIES)}")
         return v
 
@@ -77,11 +77,16 @@ class TargetCfg(_Section):
     def _kind(self):
         from ..vision.markers import marker_count
 
-        given = self.model_fields_set
-        if self.kind == "rectangle" and given & {"family", "id", "side_mm"}:
-            raise ValueError(f"{', '.join(sorted(given & {'family', 'id', 'side_mm'}))}: only for kind = 'marker'")
+        marker = {"family": self.family, "id": self.id, "side_mm": self.side_mm}
+        if self.kind == "rectangle" and any(v is not None for v in marker.values()):
+            raise ValueError(f"{', '.join(k for k, v in marker.items() if v is not None)}: only for kind = 'marker'")
         if self.kind == "marker":
-            if given & {"width_mm", "height_mm"}:
+            missing = [k for k, v in marker.items() if v is None]
+            if missing:
+                raise ValueError(f"kind = 'marker' needs {', '.join(missing)}")
+            # compared with the defaults, not "given": a saved scenario (campaign.json) spells every field out
+            defaults = type(self).model_fields
+            if self.width_mm != defaults["width_mm"].default or self.height_mm != defaults["height_mm"].default:
                 raise ValueError("a marker is square: give side_mm, not width_mm / height_mm")
             if self.id >= marker_count(self.family):
                 raise ValueError(f"marker id {self.id} is not in {self.family} (ids 0-{marker_count(self.family) - 1})")
