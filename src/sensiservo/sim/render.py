@@ -22,8 +22,10 @@ of the rectangle, computed analytically (both are axis-aligned in the texture, s
 coverage of a texel is a product of two 1-D overlaps). The box is the size of one image
 pixel seen on the plane (across each edge), so sampling the texture at a pixel centre
 returns what that pixel integrates: an edge that moves by 0.1 px changes the pixel values,
-there are no pixel-quantised edges or corners. Clutter marks are drawn into the texture with
-OpenCV's anti-aliased primitives (they do not need sub-pixel fidelity).
+there are no pixel-quantised edges or corners. A :class:`~sensiservo.sim.scene.MarkerTarget`
+is painted cell by cell with the same exact coverage (``texture.paint_grid``). Clutter marks
+(``clutter``) are drawn into the texture with OpenCV's anti-aliased primitives (they do not
+need sub-pixel fidelity).
 
 After the resampling: illumination gain (a linear multiplicative gradient across the image,
 an optional soft shadow band on the board), optical blur (Gaussian, sigma in px), sensor
