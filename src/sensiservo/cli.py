@@ -9,7 +9,6 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from . import __version__
@@ -36,6 +35,7 @@ def run(
     mover: str = typer.Option("arm", help="arm: the UP6 model (pose commands, eq. 36, IK); ideal: the camera moves by exactly the command"),
     as_json: bool = typer.Option(False, "--json", help="print the summary JSON to stdout, nothing else"),
     quiet: bool = typer.Option(False, "--quiet", help="no progress and no table"),
+    report: bool = typer.Option(True, "--report/--no-report", help="also write the camera images, animations and report.html (docs/report.md)"),
 ) -> None:
     """Run the paper's experiment (§IV) in simulation: every method from the same initial pose."""
     from .sim.experiment import parse_methods, run_method, summary_row
@@ -58,19 +58,22 @@ def run(
 
     if show and not as_json:
         _print_desired(console, sc)
+    from .report.progress import progress_bar
+
     runs = []
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=Console(stderr=True), disable=quiet, transient=True) as progress:
+    with progress_bar(quiet=quiet or as_json) as progress:
         for m in methods:
             task = progress.add_task(f"{m:>8}", total=sc.servo.max_steps)
-            runs.append(run_method(m, sc, features_only=features_only, seed=seed, arm=mover == "arm", on_step=lambda k, r, t=task: progress.update(t, completed=k + 1)))
+            on_step = lambda k, r, t=task: progress.update(t, completed=k + 1)  # noqa: E731
+            runs.append(run_method(m, sc, features_only=features_only, seed=seed, arm=mover == "arm", on_step=on_step, keep_images=report and not features_only))
             progress.update(task, completed=sc.servo.max_steps)
     summary = {"scenario": sc.name, "seed": int(seed), "results": [summary_row(r) for r in runs]}
-    _write_outputs(out, sc, runs, summary)
+    _write_outputs(out, sc, runs, summary, features_only=features_only, mover=mover, report=report)
     if as_json:
         sys.stdout.write(json.dumps(summary, indent=2) + "\n")
     elif show:
         _print_table(console, summary, features_only)
-        console.print(f"figures, log.csv and summary.json in [bold]{out}[/]")
+        console.print(f"figures, log.csv, summary.json{', camera images, animations and report.html' if report else ''} in [bold]{out}[/]")
 
 
 def _print_desired(console: Console, sc) -> None:
@@ -112,7 +115,7 @@ def _print_table(console: Console, summary: dict, features_only: bool) -> None:
     console.print(t)
 
 
-def _write_outputs(out: Path, sc, runs, summary) -> None:
+def _write_outputs(out: Path, sc, runs, summary, features_only: bool = True, mover: str = "arm", report: bool = True) -> None:
     from .report import record_run, write_log_csv
     from .report.figures import plot_comparison, plot_run
 
@@ -123,6 +126,11 @@ def _write_outputs(out: Path, sc, runs, summary) -> None:
     plot_comparison(recs, out / "comparison.png")
     write_log_csv(recs, out / "log.csv")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if report:
+        from .report.run_report import write_camera_outputs, write_run_report
+
+        files = write_camera_outputs(out, sc, runs, recs, features_only, summary["seed"])
+        write_run_report(out, sc, summary, files, features_only, mover)
 
 
 @app.command()
@@ -208,8 +216,7 @@ def campaign(
     """Monte Carlo campaign: random initial poses from an envelope, every method from each (docs/campaigns.md)."""
     import os
 
-    from rich.progress import TimeRemainingColumn
-
+    from .report.progress import progress_bar
     from .sim import campaign as cp
     from .sim.campaign import studies
 
@@ -240,10 +247,7 @@ def campaign(
         if scheduler:
             cp.check_scheduler(scheduler, connect_timeout)  # before anything is written
         todos = studies.open_plan(plan, resume=resume, retry_failed=retry_failed)
-        with Progress(
-            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("trials"), TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
-            console=Console(stderr=True), disable=quiet, transient=True,
-        ) as progress:  # fmt: skip
+        with progress_bar(quiet=quiet or as_json, unit="trials", eta=True) as progress:
             task = progress.add_task(f"{study or 'campaign':>10}", total=sum(len(t) for t in todos))
             studies.run_plan(
                 plan, todos, on_part=lambda part: progress.update(task, description=f"{part.name:>10}"),
@@ -391,6 +395,7 @@ def suite(
     """The canonical benchmark suite: every method on the literature's hard cases (rotation
     about the optical axis up to 180 deg, retreat and approach, tilted views, a combined large
     motion, wrong depths), feature level, desired camera 800 mm from the board."""
+    from .report.progress import progress_bar
     from .report.suite import plot_suite
     from .sim.experiment import METHODS, parse_methods
     from .sim.suite import SUITE_FIELDS, canonical_cases, run_suite
@@ -402,7 +407,7 @@ def suite(
     if mover not in MOVERS:
         _fail(f"unknown mover {mover!r}; choose from {', '.join(MOVERS)}")
     cases = canonical_cases()
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=Console(stderr=True), disable=quiet or as_json, transient=True) as progress:
+    with progress_bar(quiet=quiet or as_json) as progress:
         task = progress.add_task("suite", total=len(cases) * len(ms))
         rows = run_suite(ms, mover, cases, on_row=lambda r: progress.advance(task), max_steps=max_steps)
     rows = [{k: r[k] for k in SUITE_FIELDS} for r in rows]

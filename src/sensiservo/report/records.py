@@ -75,6 +75,8 @@ def record_run(
             row["min_border_px"] = o.min_border_px
             row["features_lost"] = o.features is None
             if o.features is not None:
+                if o.corners_px is not None:  # the measured corners, where the camera images draw them
+                    row.update({f"{POINT}_{c}_px": o.corners_px[i, j] for i, POINT in enumerate("ABCD") for j, c in enumerate("uv")})
                 f = o.features
                 row.update({f"{POINT}_{c}": f.points[i, j] for i, POINT in enumerate("ABCD") for j, c in enumerate("xy")})
                 row.update({f"line{j + 1}_rho": f.lines[j, 0] for j in range(f.n_lines)})

@@ -88,12 +88,17 @@ class MethodRun:
     T_desired: SE3
     T_ec: SE3 = field(default_factory=SE3)  # camera in the end-effector frame (identity: no arm)
     T_bt: SE3 | None = None  # target in the robot base (None: no arm)
+    images: list = field(default_factory=list)  # the rendered frames (``keep_images``), one per rendered view
 
 
-def run_method(method: str, sc: Scenario, features_only: bool = True, seed: int | None = None, on_step=None, arm: bool = True) -> MethodRun:
+def run_method(
+    method: str, sc: Scenario, features_only: bool = True, seed: int | None = None, on_step=None, arm: bool = True, keep_images: bool = False
+) -> MethodRun:
     """One method on the scenario. The noise generator is seeded with ``seed`` (default the
     scenario's), the same for every method, so all see the same noise sequence. ``arm``: move
-    the camera with the UP6 (pose commands, eq. 36, IK); False: the ideal mover."""
+    the camera with the UP6 (pose commands, eq. 36, IK); False: the ideal mover.
+    ``keep_images`` (image mode): keep the rendered frames in ``MethodRun.images`` (the report's
+    camera views; 2 MB a frame at the default camera)."""
     seed = sc.seed if seed is None else seed
     rng = np.random.default_rng(seed)
     target, cam, believed = sc.rectangle(), sc.true_camera(), sc.believed_camera()
@@ -102,7 +107,7 @@ def run_method(method: str, sc: Scenario, features_only: bool = True, seed: int 
     else:
         from .image_sensor import ImageSensor
 
-        sensor = ImageSensor(cam, sc.render.settings(), rng, believed)
+        sensor = ImageSensor(cam, sc.render.settings(), rng, believed, keep_images=keep_images)
     if arm:
         from .arm_mover import ArmMover
 
@@ -121,7 +126,7 @@ def run_method(method: str, sc: Scenario, features_only: bool = True, seed: int 
         max_steps=sc.servo.max_steps,
         on_step=on_step,
     )
-    return MethodRun(method, res, sc.desired_pose(), T_ec, T_bt)
+    return MethodRun(method, res, sc.desired_pose(), T_ec, T_bt, list(getattr(sensor, "images", ())))
 
 
 def summary_row(run: MethodRun) -> dict:
