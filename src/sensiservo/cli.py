@@ -263,6 +263,9 @@ def campaign(
     from .report.campaign import print_summary
 
     payload, summaries = studies.finish(plan)
+    from .report.batch_report import write_campaign_report
+
+    write_campaign_report(plan, summaries)
     if as_json:
         sys.stdout.write(json.dumps(payload, indent=2) + "\n")
         return
@@ -274,7 +277,7 @@ def campaign(
     if failed:
         console.print(f"[yellow]{failed} runs failed (raised); their errors are in the results.csv 'error' column[/]")
     figures = "study.json and the success-rate maps" if study == "rotation" else "study.json" if study else "figures"
-    console.print(f"results.csv, summary.json, {figures} in [bold]{out}[/]")
+    console.print(f"results.csv, summary.json, {figures}, report.html in [bold]{out}[/]")
 
 
 def _range(text: str, name: str, symmetric: bool) -> tuple[float, float]:
@@ -415,6 +418,9 @@ def suite(
     out.mkdir(parents=True, exist_ok=True)
     (out / "suite.json").write_text(json.dumps({"cases": rows}, indent=2) + "\n")
     plot_suite(rows, cases, out / "suite.png")
+    from .report.batch_report import write_suite_report
+
+    write_suite_report(out, rows, cases, mover, max_steps)
     if as_json:
         sys.stdout.write(json.dumps({"cases": rows}) + "\n")
         return
@@ -427,7 +433,7 @@ def suite(
         t.add_row(r["name"], r["method"], "yes" if r["converged"] else "no", str(r["steps"]), f"{r['max_retreat_mm']:.0f}",
                   f"{r['min_border_margin_px']:.0f}", f"{r['path_length_mm']:.0f}", r["stop_reason"][:60])
     Console(width=None if sys.stdout.isatty() else 160).print(t)
-    Console().print(f"suite.json and suite.png in [bold]{out}[/]")
+    Console().print(f"suite.json, suite.png and report.html in [bold]{out}[/]")
 
 
 @app.command()

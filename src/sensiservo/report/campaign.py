@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Z95", "wilson_interval", "method_stats", "summarize", "print_summary", "plot_campaign", "plot_study", "plot_domain"]
+__all__ = ["Z95", "wilson_interval", "method_stats", "summarize", "print_summary", "plot_steps_cdf", "plot_campaign", "plot_study", "plot_domain"]
 
 Z95 = 1.959963984540054  # the 0.975 quantile of the standard normal
 
@@ -131,14 +131,12 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_campaign(rows: list[dict], methods, out: Path, prefix: str = "campaign_") -> list[Path]:
-    """``campaign_steps_cdf.png``, ``campaign_errors.png``, ``campaign_success_vs_offset.png`` in ``out``."""
-    plt, out = _plt(), Path(out)
-    by = {m: [r for r in rows if r["method"] == m] for m in methods}
-    paths = []
-
+def plot_steps_cdf(rows: list[dict], methods, path: Path, title: str = "Steps to convergence (CDF over all trials)") -> Path:
+    """Per method, the fraction of its trials converged within k steps (failures never arrive)."""
+    plt = _plt()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for m, R in by.items():
+    for m in methods:
+        R = [r for r in rows if r["method"] == m]
         steps = np.sort([r["steps"] for r in R if r["converged"]])
         if len(R) and len(steps):
             ax.step(np.concatenate([[0], steps]), np.arange(len(steps) + 1) / len(R), where="post", color=_color(m), label=f"{m} ({len(steps)}/{len(R)})")
@@ -147,8 +145,17 @@ def plot_campaign(rows: list[dict], methods, out: Path, prefix: str = "campaign_
     ax.set_ylim(0, 1.02)
     ax.grid(alpha=0.3)
     ax.legend()
-    ax.set_title("Steps to convergence (CDF over all trials)")
-    paths.append(_save(fig, out / f"{prefix}steps_cdf.png"))
+    ax.set_title(title)
+    return _save(fig, Path(path))
+
+
+def plot_campaign(rows: list[dict], methods, out: Path, prefix: str = "campaign_") -> list[Path]:
+    """``campaign_steps_cdf.png``, ``campaign_errors.png``, ``campaign_success_vs_offset.png`` in ``out``."""
+    plt, out = _plt(), Path(out)
+    by = {m: [r for r in rows if r["method"] == m] for m in methods}
+    paths = []
+
+    paths.append(plot_steps_cdf(rows, methods, out / f"{prefix}steps_cdf.png"))
 
     fig, axs = plt.subplots(1, 2, figsize=(10, 4))
     for ax, key, label in ((axs[0], "final_pos_err_mm", "final position error (mm)"), (axs[1], "final_rot_err_deg", "final orientation error (deg)")):
