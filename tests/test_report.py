@@ -117,7 +117,9 @@ def test_animation_has_one_frame_per_pose_and_shows_the_corners(image_run):
         frames = read_frames(image_run / f"{m}_camera.mp4")
         # the initial view and one per step taken (the active step counted, as summary.json does)
         assert len(frames) == len(rows) == res["steps"] + 1
-        assert len(read_frames(image_run / f"{m}_camera.webm")) == len(frames)
+        jpgs = sorted((image_run / f"{m}_camera_frames").glob("*.jpg"))  # the page's player
+        assert len(jpgs) == len(frames)
+        assert_markers(cv2.imread(str(jpgs[-1])), (corners(rows[-1]) + 0.5) * 0.5 - 0.5, reach=3.5)
         for k in (0, len(rows) - 1):  # half size: pixel centres (u + 0.5) / 2 - 0.5
             assert_markers(frames[k], (corners(rows[k]) + 0.5) * 0.5 - 0.5, tol=70, reach=3.5)
 
@@ -135,6 +137,8 @@ class Refs(HTMLParser):
         for k in ("src", "href"):
             if a.get(k):
                 self.refs.append(a[k])
+        if a.get("data-frames"):  # a flipbook's frames
+            self.refs += json.loads(a["data-frames"])
 
 
 def chromium(html: Path, tmp: Path, *args) -> subprocess.CompletedProcess:
@@ -170,14 +174,20 @@ def test_run_report_renders_in_chromium(image_run, tmp_path):
     page = check_page(image_run / "report.html", tmp_path)
     text = (image_run / "report.html").read_text()
     for m in ("proposed",):
-        for f in (f"{m}_camera_first.jpg", f"{m}_camera_final.jpg", f"{m}_camera.webm", f"{m}_camera.mp4", f"{m}_errors.png"):
+        for f in (f"{m}_camera_first.jpg", f"{m}_camera_final.jpg", f"{m}_camera_frames/000.jpg", f"{m}_camera.mp4", f"{m}_errors.png"):
             assert f in page.refs, f
-    assert "desired_view.jpg" in page.refs and text.count("<video") == 1 and "paper" in text and "converged" in text
+    assert "desired_view.jpg" in page.refs and text.count('class="flipbook"') == 1 and "paper" in text and "converged" in text
 
 
 @needs_chromium
 def test_feature_level_report_renders_in_chromium(feature_run, tmp_path):
     check_page(feature_run / "report.html", tmp_path)
+    # the player: press play, let 2.6 s of (virtual) time pass at 2 frames/s -> frame 6 shown
+    clicked = feature_run / "clicked.html"
+    clicked.write_text((feature_run / "report.html").read_text().replace("</body>", "<script>document.querySelector('figure.flipbook button').click();</script></body>"))
+    dom = chromium(clicked, tmp_path, "--virtual-time-budget=2600", "--dump-dom").stdout
+    first = dom.split('class="flipbook"')[1]
+    assert 'src="proposed_camera_frames/005.jpg"' in first.split("</figure>")[0] and "frame 6/" in first
 
 
 # -- failures: listed with the file that reruns them -----------------------------------------------

@@ -1,4 +1,4 @@
-"""A self-contained HTML page: inline style, no script, every image and video a file beside it.
+"""A self-contained HTML page: inline style and script, every image and video a file beside it.
 
 The reports (``report.html`` of ``run``, ``campaign`` and ``suite``) are read from disk
 without a server and must fetch nothing from the internet, so the page references only
@@ -12,11 +12,12 @@ True
 from __future__ import annotations
 
 import html as _html
+import json
 import os
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["esc", "rel", "table", "image", "video", "section", "details", "document", "write_page", "Raw"]
+__all__ = ["esc", "rel", "table", "image", "flipbook", "section", "details", "document", "write_page", "Raw"]
 
 _CSS = """
 body { font-family: system-ui, -apple-system, 'Segoe UI', sans-serif; margin: 1.5em auto; max-width: 1400px; padding: 0 1em; color: #222; }
@@ -26,7 +27,7 @@ th, td { border: 1px solid #ccc; padding: .25em .6em; text-align: right; }
 th { background: #f1f1f1; } td.l, th.l { text-align: left; }
 tr.paper td { color: #777; } td.ok { background: #d9f2d9; } td.bad { background: #f7d4d4; }
 figure { display: inline-block; margin: .4em .8em .8em 0; vertical-align: top; }
-figure img, figure video { max-width: 100%; border: 1px solid #ddd; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: .85em; color: #555; max-width: 800px; }
 .grid2 figure { width: 48%; } .grid4 figure { width: 23.5%; }
 code, pre { background: #f6f6f6; padding: .1em .3em; font-size: .9em; }
@@ -68,17 +69,36 @@ def image(src: str, caption: str = "", width: int | None = None) -> str:
     return f'<figure{w}><a href="{esc(src)}"><img src="{esc(src)}" alt="{esc(caption or src)}" loading="lazy"></a><figcaption>{esc(caption)}</figcaption></figure>'
 
 
-def video(sources: dict[str, str], caption: str = "", links: dict[str, str] | None = None) -> str:
-    """A ``<video>`` of the browser-playable sources (``{"webm": path}``), or an ``<img>`` of a
-    GIF; ``links``: files offered for download under it (``{"MP4": path}``)."""
+def flipbook(frames: list[str], caption: str = "", links: dict[str, str] | None = None, fps: float = 2.0, gif: str | None = None) -> str:
+    """An animation of the image files ``frames``: the first shown, a play/pause button and a
+    slider to step through them (a few lines of inline script; without script, the first
+    frame). ``gif``: an animated image instead, when there are no frames. ``links``: files
+    offered under it (``{"MP4": path}``)."""
     more = " ".join(f'<a href="{esc(p)}">{esc(k)}</a>' for k, p in (links or {}).items())
-    if "webm" in sources:
-        media = f'<video controls loop muted preload="metadata" src="{esc(sources["webm"])}"></video>'
-    elif "gif" in sources:
-        media = f'<img src="{esc(sources["gif"])}" alt="{esc(caption)}">'
-    else:
-        media = ""
-    return f"<figure>{media}<figcaption>{esc(caption)} {more}</figcaption></figure>"
+    if not frames:
+        media = f'<img src="{esc(gif)}" alt="{esc(caption)}">' if gif else ""
+        return f"<figure>{media}<figcaption>{esc(caption)} {more}</figcaption></figure>"
+    data = esc(json.dumps(frames))
+    return (
+        f'<figure class="flipbook" data-frames="{data}" data-fps="{fps:g}"><img src="{esc(frames[0])}" alt="{esc(caption)}">'
+        f'<div><button type="button">play</button> <input type="range" min="0" max="{len(frames) - 1}" value="0" step="1"> '
+        f'<span>frame 1/{len(frames)}</span></div><figcaption>{esc(caption)} {more}</figcaption></figure>'
+    )
+
+
+_FLIPBOOK_JS = """
+document.querySelectorAll('figure.flipbook').forEach(function (fig) {
+  var frames = JSON.parse(fig.dataset.frames), img = fig.querySelector('img'), btn = fig.querySelector('button'),
+      range = fig.querySelector('input'), label = fig.querySelector('span'), k = 0, timer = null;
+  function show(i) { k = i; img.src = frames[k]; range.value = k; label.textContent = 'frame ' + (k + 1) + '/' + frames.length; }
+  range.addEventListener('input', function () { show(parseInt(range.value, 10)); });
+  btn.addEventListener('click', function () {
+    if (timer) { clearInterval(timer); timer = null; btn.textContent = 'play'; return; }
+    btn.textContent = 'pause';
+    timer = setInterval(function () { show((k + 1) % frames.length); }, 1000 / parseFloat(fig.dataset.fps));
+  });
+});
+"""
 
 
 def section(title: str, *parts: str, level: int = 2, ident: str | None = None) -> str:
@@ -93,7 +113,7 @@ def details(summary: str, *parts: str) -> str:
 def document(title: str, parts: list[str]) -> str:
     return (
         f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{esc(title)}</title>'
-        f"<style>{_CSS}</style></head><body><h1>{esc(title)}</h1>\n" + "\n".join(parts) + "\n</body></html>\n"
+        f"<style>{_CSS}</style></head><body><h1>{esc(title)}</h1>\n" + "\n".join(parts) + f"\n<script>{_FLIPBOOK_JS}</script>\n</body></html>\n"
     )
 
 

@@ -2,7 +2,7 @@
 method its stop reason, camera images, animation and figures -- one offline page.
 
 :func:`write_camera_outputs` writes the pictures (``desired_view.jpg``, ``<m>_camera_first.jpg``,
-``<m>_camera_final.jpg``, ``<m>_camera.mp4`` and ``.webm``); :func:`write_run_report` the page
+``<m>_camera_final.jpg``, ``<m>_camera.mp4`` and the frames in ``<m>_camera_frames/``); :func:`write_run_report` the page
 that shows them with the figures ``report.figures`` wrote beside them.
 """
 
@@ -108,8 +108,9 @@ def write_run_report(out: Path, sc: Scenario, summary: dict, files: dict, featur
                                                         ("final", "final camera image, with the corners' trails")) if f.get(k)]  # fmt: skip
         anim = f.get("animation") or {}
         if anim:
-            links = {k.upper(): r(p) for k, p in anim.items()}
-            pics.append(pg.video({k: r(p) for k, p in anim.items()}, "the camera view, one frame per pose (twist and errors below each):", links))
+            links = {k.upper(): r(p) for k, p in anim.items() if k in ("mp4", "gif")}
+            cap = "the camera view, one frame per pose (its twist and errors below it):"
+            pics.append(pg.flipbook([r(p) for p in anim.get("frames", [])], cap, links, gif=r(anim["gif"]) if "gif" in anim else None))
         if pics:
             body.append(f'<div class="grid2">{"".join(pics)}</div>')
         figs = [(f"{s}_features.png", "image trajectories (Figs. 5a, 8, 11)"), (f"{s}_depths.png", "depths (Fig. 5b)"),
