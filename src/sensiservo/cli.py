@@ -126,10 +126,26 @@ def _write_outputs(out: Path, sc, runs, summary) -> None:
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
+CAMERA_HELP = "camera file: TOML (width_px, height_px, fx, fy, cx, cy, distortion), OpenCV FileStorage .yaml/.xml or ROS camera_info .yaml; default: the built-in camera"
+
+
+def _load_camera(path: Path | None):
+    """The camera of ``--camera`` (None: ``Camera.Example()``); a bad file exits 2 naming the key."""
+    from .vision import Camera
+    from .vision.camera_files import CameraFileError
+
+    if path is None:
+        return Camera.Example()
+    try:
+        return Camera.load(path)
+    except CameraFileError as e:
+        _fail(f"--camera: {e}")
+
+
 @app.command()
 def features(
     image: Path = typer.Argument(..., help="image file (PNG, JPEG, PGM, ...)"),
-    camera: Path | None = typer.Option(None, "--camera", help="camera TOML (keys width_px, height_px, fx, fy, cx, cy, distortion); default: the built-in camera"),
+    camera: Path | None = typer.Option(None, "--camera", help=CAMERA_HELP),
     as_json: bool = typer.Option(False, "--json", help="print exactly the JSON contract on stdout"),
     overlay: Path | None = typer.Option(None, "--overlay", help="write the image with the found lines and corners"),
     aspect: float | None = typer.Option(None, "--aspect", help="expected width/height of the rectangle (rejects other dark quadrilaterals)"),
@@ -137,7 +153,6 @@ def features(
     """Find the dark rectangle in an image file and print its features (sensiservo.vision.extract)."""
     import cv2
 
-    from .vision import Camera
     from .vision.extract import ExtractParams, draw_overlay, extract, to_json_dict
 
     if not image.is_file():
@@ -147,10 +162,7 @@ def features(
         _fail(f"cannot read {image} as an image")
     if img.dtype != "uint8":  # 16-bit PNG/PGM: scale to 8 bits, the extractor works on uint8
         img = cv2.convertScaleAbs(img, alpha=255.0 / max(1, int(img.max())))
-    try:
-        cam = Camera.from_toml(camera) if camera is not None else Camera.Example()
-    except (ValueError, OSError) as e:
-        _fail(f"camera file {camera}: {e}")
+    cam = _load_camera(camera)
     if (img.shape[1], img.shape[0]) != (cam.width, cam.height):
         _fail(f"the image is {img.shape[1]}x{img.shape[0]} px but the camera is {cam.width}x{cam.height}; give --camera")
     ex = extract(img, cam, params=ExtractParams(aspect_ratio=aspect) if aspect else None)
@@ -174,6 +186,66 @@ def features(
         t.add_row(f"line {j + 1} (rho, theta deg)", "", f"{ex.lines[j, 0]:.5f}, {np.degrees(ex.lines[j, 1]):.4f}")
     t.add_row("area (corner A)", "", f"{ex.area:.5f}")
     console.print(t)
+
+
+@app.command()
+def track(
+    source: str = typer.Argument(..., help="a folder of images (natural name order), a video file, an image, or a camera index (0, 1, ...)"),
+    camera: Path | None = typer.Option(None, "--camera", help=CAMERA_HELP),
+    jsonl: bool = typer.Option(False, "--jsonl", help='one JSON object per frame on stdout: {"frame", "found", "reason", "corners_px", "lines", "area"[, "twist"]}'),
+    overlay: Path | None = typer.Option(None, "--overlay", help="write the annotated frames as an mp4v video (e.g. OUT.mp4)"),
+    desired: Path | None = typer.Option(None, "--desired", help="desired view: a `sensiservo features --json` file or an image; adds each frame's open-loop servo twist (proposed law)"),
+    depth_mm: float = typer.Option(480.0, "--depth-mm", help="constant depth of every feature for the twist (mm; the paper's desired distance)"),
+    aspect: float | None = typer.Option(None, "--aspect", help="expected width/height of the rectangle (rejects other dark quadrilaterals)"),
+    max_frames: int | None = typer.Option(None, "--max-frames", min=1, help="stop after this many frames (a camera streams until Ctrl-C)"),
+    quiet: bool = typer.Option(False, "--quiet", help="no progress and no summary"),
+) -> None:
+    """Follow the dark rectangle through an image stream: detect on the first frame, then the
+    fast local search frame to frame, detection again after a loss (docs/vision.md)."""
+    from .track_command import TrackInputError, load_desired, open_stream, track_stream
+    from .vision.extract import ExtractParams
+
+    if not (depth_mm > 0 and depth_mm < 1e6):
+        _fail(f"--depth-mm must be a positive distance in mm, got {depth_mm}")
+    cam = _load_camera(camera)
+    params = ExtractParams(aspect_ratio=aspect) if aspect else None
+    progress = Progress(TextColumn("track"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[found]}"), TimeElapsedColumn(),
+                        console=Console(stderr=True), disable=quiet or jsonl or not sys.stderr.isatty(), transient=True)  # fmt: skip
+    emit = (lambda rec: print(json.dumps(rec), flush=True)) if jsonl else None
+    try:
+        goal = load_desired(desired, cam, params) if desired is not None else None
+        src = open_stream(source)
+        if goal is not None and not quiet:
+            err.print(f"twist: the proposed law (PartiallyDecoupledIBVS defaults), open loop, every depth {depth_mm:g} mm (--depth-mm); [vx, vy, vz] m and [wx, wy, wz] rad per step, camera frame")
+        with progress:
+            task = progress.add_task("track", total=src.count, found="")
+            stats = track_stream(src, cam, emit, overlay, goal, depth_mm, params, max_frames,
+                                 on_frame=lambda s: progress.update(task, completed=s.frames, found=f"found {s.found}/{s.frames}"))  # fmt: skip
+    except TrackInputError as e:
+        _fail(str(e))
+    except KeyboardInterrupt:
+        raise typer.Exit(code=130) from None
+    if not (quiet or jsonl):
+        _print_track_summary(src.description, stats, overlay)
+    if stats.found == 0:
+        raise typer.Exit(code=1)
+
+
+def _print_track_summary(what: str, stats, overlay: Path | None) -> None:
+    import numpy as np
+
+    t = Table(title=f"sensiservo track: {what}")
+    for c in ("frames", "found", "detect", "track", "redetect", "lost", "first lost", "longest run", "track ms/frame (median, max)", "loop ms/frame (median)"):
+        t.add_column(c, justify="right")
+    m = stats.modes
+    tm = np.asarray(stats.track_ms) if stats.track_ms else np.zeros(1)
+    t.add_row(str(stats.frames), str(stats.found), str(m["detect"]), str(m["track"]), str(m["redetect"]), str(m["lost"]),
+              "-" if stats.first_lost is None else str(stats.first_lost), str(stats.longest_run),
+              f"{np.median(tm):.1f}, {tm.max():.1f}", f"{np.median(stats.frame_ms or [0]):.1f}")  # fmt: skip
+    console = Console(width=None if sys.stdout.isatty() else 160)
+    console.print(t)
+    if overlay is not None:
+        console.print(f"annotated video in [bold]{overlay}[/]")
 
 
 @app.command()

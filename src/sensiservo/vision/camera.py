@@ -163,6 +163,21 @@ class Camera:
         except ValueError as e:
             raise ValueError(f"{p}: {e}") from e
 
+    @classmethod
+    def load(cls, path, format: str | None = None) -> "Camera":
+        """A camera from a TOML, OpenCV FileStorage (YAML/XML) or ROS ``camera_info`` YAML file
+        (``vision.camera_files.load_camera``; a bad file raises ``CameraFileError``, a ``ValueError``)."""
+        from .camera_files import load_camera
+
+        return load_camera(path, format)
+
+    def save(self, path, format: str | None = None):
+        """Write this camera as TOML, OpenCV (``.xml``, or ``.yaml`` with ``format="opencv"``) or
+        ROS ``camera_info`` (``.yaml``), by extension (``vision.camera_files.save_camera``)."""
+        from .camera_files import save_camera
+
+        return save_camera(self, path, format)
+
     @property
     def K(self) -> np.ndarray:
         """The 3x3 camera matrix."""

@@ -1,0 +1,181 @@
+"""The work of ``sensiservo track`` (the command's options are in ``cli.py``): the target
+followed through an image stream (``vision.stream``), one JSON object per frame, an annotated
+video, and the open-loop servo twist towards a desired view (docs/vision.md, "Image streams").
+
+Bad input raises :class:`TrackInputError` (the CLI prints it and exits 2).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .features import RECTANGLE_AREAS, FeatureSet
+from .vision import Camera
+from .vision.extract import ExtractParams, Extraction, draw_overlay, extract, to_json_dict
+from .vision.sources import Frame, FrameSource, SourceError, open_source
+from .vision.stream import MODES, StreamTracker
+
+__all__ = ["DEFAULT_DEPTH_MM", "TrackInputError", "TrackStats", "load_desired", "open_stream", "track_stream"]
+
+#: the constant depth of the open-loop twist: the paper's desired camera-to-target distance
+DEFAULT_DEPTH_MM = 480.0
+_OVERLAY_FPS = 10.0  # a folder of images has no frame rate
+
+
+class TrackInputError(ValueError):
+    """Input ``sensiservo track`` cannot use; the message is for the user."""
+
+
+@dataclass
+class TrackStats:
+    """What happened over the stream: frames per mode, the longest run of found frames, times."""
+
+    frames: int = 0
+    modes: dict = field(default_factory=lambda: dict.fromkeys(MODES, 0))
+    first_lost: str | int | None = None
+    longest_run: int = 0
+    track_ms: list = field(default_factory=list)  # the tracker per frame
+    frame_ms: list = field(default_factory=list)  # everything per frame but decoding the image
+    _run: int = 0
+
+    @property
+    def found(self) -> int:
+        return self.frames - self.modes["lost"]
+
+    def add(self, frame: Frame, mode: str, track_ms: float, frame_ms: float) -> None:
+        self.frames += 1
+        self.modes[mode] += 1
+        self._run = 0 if mode == "lost" else self._run + 1
+        self.longest_run = max(self.longest_run, self._run)
+        if mode == "lost" and self.first_lost is None:
+            self.first_lost = frame.name
+        self.track_ms.append(track_ms)
+        self.frame_ms.append(frame_ms)
+
+
+def load_desired(path: Path, camera: Camera, params: ExtractParams | None = None) -> FeatureSet:
+    """The desired features from a ``sensiservo features --json`` file (its ``corners_px``,
+    distorted pixels of ``camera``) or from an image of the desired view (extracted)."""
+    if not path.is_file():
+        raise TrackInputError(f"--desired: no such file: {path}")
+    if path.suffix.lower() == ".json":
+        try:
+            doc = json.loads(path.read_text())
+        except (ValueError, OSError) as e:
+            raise TrackInputError(f"--desired {path}: not a readable JSON file ({e})") from None
+        if not isinstance(doc, dict) or "corners_px" not in doc:
+            raise TrackInputError(f"--desired {path}: missing key 'corners_px' (give the output of `sensiservo features IMAGE --json`)")
+        if doc.get("found") is False or doc["corners_px"] is None:
+            raise TrackInputError(f"--desired {path}: the features were not found in that image ({doc.get('reason')})")
+        try:
+            c = np.asarray(doc["corners_px"], dtype=float)
+        except (TypeError, ValueError):
+            c = np.zeros(0)
+        if c.shape != (4, 2) or not np.all(np.isfinite(c)):
+            raise TrackInputError(f"--desired {path}: 'corners_px' must be 4 finite [u, v] pairs (corners A-D, px)")
+        return FeatureSet.from_corners(camera.normalize(c), areas=RECTANGLE_AREAS)
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise TrackInputError(f"--desired {path}: neither a features JSON (.json) nor an image OpenCV can read")
+    if img.shape != (camera.height, camera.width):
+        raise TrackInputError(f"--desired {path}: the image is {img.shape[1]}x{img.shape[0]} px but the camera is {camera.width}x{camera.height}")
+    ex = extract(img, camera, params=params)
+    if not ex.found:
+        raise TrackInputError(f"--desired {path}: the target is not found in the desired image ({ex.reason})")
+    return ex.features
+
+
+def _twist(law, current: Extraction, desired: FeatureSet, depth_m: float) -> list | None:
+    from .control import DepthEstimate, ServoInputError
+
+    if not current.found:
+        return None
+    try:
+        res = law.step(current.features, desired, DepthEstimate.constant(current.features, depth_m))
+    except ServoInputError:
+        return None
+    return [float(v) for v in res.twist]
+
+
+def _annotate(image: np.ndarray, ex: Extraction, camera: Camera, label: str) -> np.ndarray:
+    out = draw_overlay(image, ex, camera)
+    scale = max(1, int(round(max(out.shape[:2]) / 800)))
+    h = out.shape[0]
+    cv2.putText(out, label, (10, h - 12 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), 3 * scale, cv2.LINE_AA)
+    cv2.putText(out, label, (10, h - 12 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (255, 255, 255), scale, cv2.LINE_AA)
+    return out
+
+
+def track_stream(
+    source: FrameSource,
+    camera: Camera,
+    emit: Callable[[dict], None] | None = None,
+    overlay: Path | None = None,
+    desired: FeatureSet | None = None,
+    depth_mm: float = DEFAULT_DEPTH_MM,
+    params: ExtractParams | None = None,
+    max_frames: int | None = None,
+    on_frame: Callable[[TrackStats], None] | None = None,
+) -> TrackStats:
+    """Follow the target through ``source``; ``emit`` gets each frame's record (the features
+    contract plus ``frame``, and ``twist`` with ``desired``). Raises :class:`TrackInputError`
+    (a bad frame, a size that is not the camera's, an overlay that cannot be written)."""
+    from .control import PartiallyDecoupledIBVS
+
+    tracker, stats = StreamTracker(camera, params), TrackStats()
+    law = PartiallyDecoupledIBVS() if desired is not None else None
+    writer = None
+    try:
+        if overlay is not None:
+            writer = _open_writer(overlay, source.fps or _OVERLAY_FPS, camera)
+        frames = iter(source)
+        while max_frames is None or stats.frames < max_frames:
+            try:
+                frame = next(frames)
+            except StopIteration:
+                break
+            except SourceError as e:
+                raise TrackInputError(str(e)) from None
+            t0 = time.perf_counter()
+            if frame.image.shape[:2] != (camera.height, camera.width):
+                raise TrackInputError(f"frame {frame.name} is {frame.image.shape[1]}x{frame.image.shape[0]} px but the camera is {camera.width}x{camera.height}; give --camera")
+            mode, ex = tracker.update(frame.image)
+            t1 = time.perf_counter()
+            rec = {"frame": frame.name, **to_json_dict(ex)}
+            if law is not None:
+                rec["twist"] = _twist(law, ex, desired, depth_mm * 1e-3)
+            if emit is not None:
+                emit(rec)
+            if writer is not None:
+                writer.write(_annotate(frame.image, ex, camera, f"{frame.name}  {mode}"))
+            stats.add(frame, mode, (t1 - t0) * 1e3, (time.perf_counter() - t0) * 1e3)
+            if on_frame is not None:
+                on_frame(stats)
+    finally:
+        if writer is not None:
+            writer.release()
+        source.close()
+    return stats
+
+
+def _open_writer(path: Path, fps: float, camera: Camera) -> cv2.VideoWriter:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (camera.width, camera.height), True)
+    if not w.isOpened():
+        raise TrackInputError(f"--overlay {path}: OpenCV cannot write an mp4v video there (use a .mp4 file in a writable folder)")
+    return w
+
+
+def open_stream(spec: str) -> FrameSource:
+    """:func:`vision.sources.open_source` with the CLI's error type."""
+    try:
+        return open_source(spec)
+    except SourceError as e:
+        raise TrackInputError(str(e)) from None

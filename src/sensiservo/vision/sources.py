@@ -1,0 +1,159 @@
+"""Image streams: the frames of a folder of images, a video file or a camera, one at a time.
+
+:func:`open_source` takes what a user types: an existing folder (its image files in natural
+name order: ``img2`` before ``img10``), an image file (a one-frame stream), a video file
+(``cv2.VideoCapture``), or a camera index (``0``, ``1``, ...; a path of that name wins). Every
+frame is a uint8 grey or BGR array (16-bit images are scaled to 8 bits, as ``sensiservo
+features`` does). Bad input raises :class:`SourceError` with a message for the user: an
+empty folder, a file that is no image, a video that cannot be opened or has no frame, a camera
+that does not exist, a frame whose size differs from the first.
+
+>>> import tempfile, pathlib, cv2, numpy as np
+>>> d = pathlib.Path(tempfile.mkdtemp())
+>>> for i in (10, 2):
+...     _ = cv2.imwrite(str(d / f"f{i}.png"), np.full((4, 6), i, np.uint8))
+>>> with open_source(d) as src:
+...     [(f.name, f.image.shape) for f in src]
+[('f2.png', (4, 6)), ('f10.png', (4, 6))]
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+__all__ = ["Frame", "FrameSource", "SourceError", "IMAGE_SUFFIXES", "open_source"]
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".pgm", ".ppm", ".pbm", ".pnm", ".bmp", ".tif", ".tiff", ".webp")
+
+
+class SourceError(ValueError):
+    """An image stream that cannot be opened or read; the message is for the user."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame: its position in the stream, its name (the file name, or the index for a video
+    or camera) and the image (uint8, ``(H, W)`` or ``(H, W, 3)``)."""
+
+    index: int
+    name: str | int
+    image: np.ndarray
+
+
+class FrameSource:
+    """An iterator of :class:`Frame` (use :func:`open_source`); ``kind`` is ``"folder"``,
+    ``"video"`` or ``"camera"``, ``count`` the number of frames if known (a video's is the
+    container's estimate), ``fps`` the frame rate if known. Close it (or use ``with``) to
+    release a video or camera."""
+
+    def __init__(self, kind: str, description: str, frames: Iterator[Frame], count: int | None, fps: float | None, release=None):
+        self.kind, self.description, self.count, self.fps = kind, description, count, fps
+        self._frames, self._release = frames, release
+        self._size: tuple[int, int] | None = None
+
+    def __iter__(self) -> Iterator[Frame]:
+        return self
+
+    def __next__(self) -> Frame:
+        f = next(self._frames)
+        size = f.image.shape[:2]
+        if self._size is None:
+            self._size = size
+        elif size != self._size:
+            raise SourceError(f"{self.description}: frame {f.name} is {size[1]}x{size[0]} px, the first frame {self._size[1]}x{self._size[0]}")
+        return f
+
+    def close(self) -> None:
+        if self._release is not None:
+            self._release()
+            self._release = None
+
+    def __enter__(self) -> "FrameSource":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_source(spec: str | Path) -> FrameSource:
+    """The stream named by ``spec``: a folder, an image or video file, or a camera index."""
+    p = Path(spec)
+    if p.is_dir():
+        return _folder(p)
+    if p.is_file():
+        if p.suffix.lower() in IMAGE_SUFFIXES:
+            return FrameSource("folder", str(p), _images([p]), 1, None)
+        return _capture(str(p), "video", f"video {p}")
+    if str(spec).strip().isdigit():
+        return _capture(int(str(spec).strip()), "camera", f"camera {int(str(spec).strip())}")
+    raise SourceError(f"no such file, folder or camera: {spec} (give a folder of images, a video file, or a camera index such as 0)")
+
+
+def _natural_key(path: Path):
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", path.name)]
+
+
+def _folder(d: Path) -> FrameSource:
+    files = sorted((f for f in d.iterdir() if f.is_file() and f.suffix.lower() in IMAGE_SUFFIXES), key=_natural_key)
+    if not files:
+        raise SourceError(f"folder {d} holds no image files ({', '.join(s[1:] for s in IMAGE_SUFFIXES)})")
+    return FrameSource("folder", f"folder {d}", _images(files), len(files), None)
+
+
+def _images(files: list[Path]) -> Iterator[Frame]:
+    for i, f in enumerate(files):
+        img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise SourceError(f"cannot read {f} as an image")
+        yield Frame(i, f.name, _to_uint8(img))
+
+
+def _to_uint8(img: np.ndarray) -> np.ndarray:
+    if img.dtype != np.uint8:  # 16-bit PNG/PGM/TIFF: scale to 8 bits, the extractor works on uint8
+        img = cv2.convertScaleAbs(img, alpha=255.0 / max(1, int(img.max())))
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+    return img
+
+
+@contextmanager
+def _quiet_opencv():
+    """OpenCV logs a warning to stderr for a camera or file it cannot open; the SourceError
+    says it better."""
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        yield
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+
+
+def _capture(what: str | int, kind: str, description: str) -> FrameSource:
+    with _quiet_opencv():
+        cap = cv2.VideoCapture(what)
+        ok = cap.isOpened()
+        first = cap.read() if ok else (False, None)
+    if not ok:
+        cap.release()
+        raise SourceError(f"cannot open {description}" + (" (no such camera)" if kind == "camera" else " (not a video OpenCV can decode)"))
+    if not first[0] or first[1] is None:
+        cap.release()
+        raise SourceError(f"{description} gives no frame")
+    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if kind == "video" else 0
+    fps = cap.get(cv2.CAP_PROP_FPS)
+
+    def frames() -> Iterator[Frame]:
+        ok, img, i = first[0], first[1], 0
+        while ok and img is not None:
+            yield Frame(i, i, _to_uint8(img))
+            ok, img = cap.read()
+            i += 1
+
+    return FrameSource(kind, description, frames(), n if n > 0 else None, fps if fps and np.isfinite(fps) and fps > 0 else None, cap.release)
