@@ -235,13 +235,15 @@ def _print_track_summary(what: str, stats, overlay: Path | None) -> None:
     import numpy as np
 
     t = Table(title=f"sensiservo track: {what}")
-    for c in ("frames", "found", "detect", "track", "redetect", "lost", "first lost", "longest run", "track ms/frame (median, max)", "loop ms/frame (median)"):
+    for c in ("frames", "found", "detect", "track", "redetect", "lost", "first lost", "longest run", "track ms (median, max)", "track cpu ms", "+ loop ms", "read wait ms"):
         t.add_column(c, justify="right")
     m = stats.modes
-    tm = np.asarray(stats.track_ms) if stats.track_ms else np.zeros(1)
+    tm = np.asarray(stats.track_ms or [0.0])
+    loop = np.asarray(stats.frame_ms or [0.0]) - tm  # JSON, overlay, twist: the stream's own cost
     t.add_row(str(stats.frames), str(stats.found), str(m["detect"]), str(m["track"]), str(m["redetect"]), str(m["lost"]),
               "-" if stats.first_lost is None else str(stats.first_lost), str(stats.longest_run),
-              f"{np.median(tm):.1f}, {tm.max():.1f}", f"{np.median(stats.frame_ms or [0]):.1f}")  # fmt: skip
+              f"{np.median(tm):.1f}, {tm.max():.1f}", f"{np.median(stats.track_cpu_ms or [0.0]):.1f}", f"{np.median(loop):.1f}",
+              f"{np.median(stats.read_ms or [0.0]):.1f}")  # fmt: skip
     console = Console(width=None if sys.stdout.isatty() else 160)
     console.print(t)
     if overlay is not None:

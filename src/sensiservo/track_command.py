@@ -27,6 +27,7 @@ __all__ = ["DEFAULT_DEPTH_MM", "TrackInputError", "TrackStats", "load_desired", 
 #: the constant depth of the open-loop twist: the paper's desired camera-to-target distance
 DEFAULT_DEPTH_MM = 480.0
 _OVERLAY_FPS = 10.0  # a folder of images has no frame rate
+_PREFETCH = 2  # frames decoded ahead in a thread while the current one is tracked
 
 
 class TrackInputError(ValueError):
@@ -41,22 +42,26 @@ class TrackStats:
     modes: dict = field(default_factory=lambda: dict.fromkeys(MODES, 0))
     first_lost: str | int | None = None
     longest_run: int = 0
-    track_ms: list = field(default_factory=list)  # the tracker per frame
-    frame_ms: list = field(default_factory=list)  # everything per frame but decoding the image
+    read_ms: list = field(default_factory=list)  # reading and decoding each frame
+    track_ms: list = field(default_factory=list)  # the tracker per frame (wall clock)
+    track_cpu_ms: list = field(default_factory=list)  # the tracker per frame (this thread's CPU time)
+    frame_ms: list = field(default_factory=list)  # everything per frame but reading it
     _run: int = 0
 
     @property
     def found(self) -> int:
         return self.frames - self.modes["lost"]
 
-    def add(self, frame: Frame, mode: str, track_ms: float, frame_ms: float) -> None:
+    def add(self, frame: Frame, mode: str, read_ms: float, track_ms: float, track_cpu_ms: float, frame_ms: float) -> None:
         self.frames += 1
         self.modes[mode] += 1
         self._run = 0 if mode == "lost" else self._run + 1
         self.longest_run = max(self.longest_run, self._run)
         if mode == "lost" and self.first_lost is None:
             self.first_lost = frame.name
+        self.read_ms.append(read_ms)
         self.track_ms.append(track_ms)
+        self.track_cpu_ms.append(track_cpu_ms)
         self.frame_ms.append(frame_ms)
 
 
@@ -137,17 +142,18 @@ def track_stream(
             writer = _open_writer(overlay, source.fps or _OVERLAY_FPS, camera)
         frames = iter(source)
         while max_frames is None or stats.frames < max_frames:
+            t_read = time.perf_counter()
             try:
                 frame = next(frames)
             except StopIteration:
                 break
             except SourceError as e:
                 raise TrackInputError(str(e)) from None
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             if frame.image.shape[:2] != (camera.height, camera.width):
                 raise TrackInputError(f"frame {frame.name} is {frame.image.shape[1]}x{frame.image.shape[0]} px but the camera is {camera.width}x{camera.height}; give --camera")
             mode, ex = tracker.update(frame.image)
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.thread_time()
             rec = {"frame": frame.name, **to_json_dict(ex)}
             if law is not None:
                 rec["twist"] = _twist(law, ex, desired, depth_mm * 1e-3)
@@ -155,7 +161,7 @@ def track_stream(
                 emit(rec)
             if writer is not None:
                 writer.write(_annotate(frame.image, ex, camera, f"{frame.name}  {mode}"))
-            stats.add(frame, mode, (t1 - t0) * 1e3, (time.perf_counter() - t0) * 1e3)
+            stats.add(frame, mode, (t0 - t_read) * 1e3, (t1 - t0) * 1e3, (c1 - c0) * 1e3, (time.perf_counter() - t0) * 1e3)
             if on_frame is not None:
                 on_frame(stats)
     finally:
@@ -166,7 +172,10 @@ def track_stream(
 
 
 def _open_writer(path: Path, fps: float, camera: Camera) -> cv2.VideoWriter:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise TrackInputError(f"--overlay {path}: cannot create its folder ({e.strerror or e})") from None
     w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (camera.width, camera.height), True)
     if not w.isOpened():
         raise TrackInputError(f"--overlay {path}: OpenCV cannot write an mp4v video there (use a .mp4 file in a writable folder)")
@@ -176,6 +185,6 @@ def _open_writer(path: Path, fps: float, camera: Camera) -> cv2.VideoWriter:
 def open_stream(spec: str) -> FrameSource:
     """:func:`vision.sources.open_source` with the CLI's error type."""
     try:
-        return open_source(spec)
+        return open_source(spec, prefetch=_PREFETCH)
     except SourceError as e:
         raise TrackInputError(str(e)) from None

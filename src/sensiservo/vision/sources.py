@@ -8,6 +8,9 @@ features`` does). Bad input raises :class:`SourceError` with a message for the u
 empty folder, a file that is no image, a video that cannot be opened or has no frame, a camera
 that does not exist, a frame whose size differs from the first.
 
+With ``prefetch=N`` a background thread reads and decodes up to N frames ahead (OpenCV
+releases the GIL while it decodes), so decoding overlaps the work on the previous frame.
+
 >>> import tempfile, pathlib, cv2, numpy as np
 >>> d = pathlib.Path(tempfile.mkdtemp())
 >>> for i in (10, 2):
@@ -19,7 +22,9 @@ that does not exist, a frame whose size differs from the first.
 
 from __future__ import annotations
 
+import queue
 import re
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -53,9 +58,10 @@ class FrameSource:
     container's estimate), ``fps`` the frame rate if known. Close it (or use ``with``) to
     release a video or camera."""
 
-    def __init__(self, kind: str, description: str, frames: Iterator[Frame], count: int | None, fps: float | None, release=None):
+    def __init__(self, kind: str, description: str, frames: Iterator[Frame], count: int | None, fps: float | None, release=None, prefetch: int = 0):
         self.kind, self.description, self.count, self.fps = kind, description, count, fps
-        self._frames, self._release = frames, release
+        self._frames = _Prefetch(frames, prefetch) if prefetch > 0 else frames
+        self._release = release
         self._size: tuple[int, int] | None = None
 
     def __iter__(self) -> Iterator[Frame]:
@@ -71,6 +77,8 @@ class FrameSource:
         return f
 
     def close(self) -> None:
+        if isinstance(self._frames, _Prefetch):
+            self._frames.close()  # the reader thread stops before the capture is released
         if self._release is not None:
             self._release()
             self._release = None
@@ -82,17 +90,18 @@ class FrameSource:
         self.close()
 
 
-def open_source(spec: str | Path) -> FrameSource:
-    """The stream named by ``spec``: a folder, an image or video file, or a camera index."""
+def open_source(spec: str | Path, prefetch: int = 0) -> FrameSource:
+    """The stream named by ``spec``: a folder, an image or video file, or a camera index;
+    ``prefetch``: frames read ahead in a background thread (0: none)."""
     p = Path(spec)
     if p.is_dir():
-        return _folder(p)
+        return _folder(p, prefetch)
     if p.is_file():
         if p.suffix.lower() in IMAGE_SUFFIXES:
             return FrameSource("folder", str(p), _images([p]), 1, None)
-        return _capture(str(p), "video", f"video {p}")
+        return _capture(str(p), "video", f"video {p}", prefetch)
     if str(spec).strip().isdigit():
-        return _capture(int(str(spec).strip()), "camera", f"camera {int(str(spec).strip())}")
+        return _capture(int(str(spec).strip()), "camera", f"camera {int(str(spec).strip())}", prefetch)
     raise SourceError(f"no such file, folder or camera: {spec} (give a folder of images, a video file, or a camera index such as 0)")
 
 
@@ -100,11 +109,11 @@ def _natural_key(path: Path):
     return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", path.name)]
 
 
-def _folder(d: Path) -> FrameSource:
+def _folder(d: Path, prefetch: int) -> FrameSource:
     files = sorted((f for f in d.iterdir() if f.is_file() and f.suffix.lower() in IMAGE_SUFFIXES), key=_natural_key)
     if not files:
         raise SourceError(f"folder {d} holds no image files ({', '.join(s[1:] for s in IMAGE_SUFFIXES)})")
-    return FrameSource("folder", f"folder {d}", _images(files), len(files), None)
+    return FrameSource("folder", f"folder {d}", _images(files), len(files), None, prefetch=prefetch)
 
 
 def _images(files: list[Path]) -> Iterator[Frame]:
@@ -135,7 +144,7 @@ def _quiet_opencv():
         cv2.utils.logging.setLogLevel(level)
 
 
-def _capture(what: str | int, kind: str, description: str) -> FrameSource:
+def _capture(what: str | int, kind: str, description: str, prefetch: int) -> FrameSource:
     with _quiet_opencv():
         cap = cv2.VideoCapture(what)
         ok = cap.isOpened()
@@ -156,4 +165,52 @@ def _capture(what: str | int, kind: str, description: str) -> FrameSource:
             ok, img = cap.read()
             i += 1
 
-    return FrameSource(kind, description, frames(), n if n > 0 else None, fps if fps and np.isfinite(fps) and fps > 0 else None, cap.release)
+    fps = fps if fps and np.isfinite(fps) and fps > 0 else None
+    return FrameSource(kind, description, frames(), n if n > 0 else None, fps, cap.release, prefetch)
+
+
+class _Prefetch:
+    """The items of ``it`` read ahead by a thread, at most ``depth`` waiting; an exception of
+    ``it`` comes out of :meth:`__next__` in its turn."""
+
+    def __init__(self, it: Iterator, depth: int):
+        self._q: queue.Queue = queue.Queue(depth)
+        self._stop, self._done = threading.Event(), False
+        self._thread = threading.Thread(target=self._run, args=(it,), name="frame-prefetch", daemon=True)
+        self._thread.start()
+
+    def _run(self, it: Iterator) -> None:
+        try:
+            for item in it:
+                if not self._put(("item", item)):
+                    return
+            self._put(("end", None))
+        except Exception as e:  # handed to the consumer
+            self._put(("error", e))
+
+    def _put(self, entry) -> bool:
+        while not self._stop.is_set():
+            try:
+                self._q.put(entry, timeout=0.05)
+                return True
+            except queue.Full:
+                pass
+        return False
+
+    def __iter__(self) -> "_Prefetch":
+        return self
+
+    def __next__(self):
+        if self._done:
+            raise StopIteration
+        kind, value = self._q.get()
+        if kind == "item":
+            return value
+        self._done = True
+        if kind == "error":
+            raise value
+        raise StopIteration
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
