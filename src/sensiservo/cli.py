@@ -202,6 +202,8 @@ def track(
 ) -> None:
     """Follow the dark rectangle through an image stream: detect on the first frame, then the
     fast local search frame to frame, detection again after a loss (docs/vision.md)."""
+    import os
+
     from .track_command import TrackInputError, load_desired, open_stream, track_stream
     from .vision.extract import ExtractParams
 
@@ -225,6 +227,9 @@ def track(
         _fail(str(e))
     except KeyboardInterrupt:
         raise typer.Exit(code=130) from None
+    except BrokenPipeError:  # `sensiservo track ... --jsonl | head`: the reader has gone
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (Python flushes stdout at exit)
+        raise typer.Exit(code=0) from None
     if not (quiet or jsonl):
         _print_track_summary(src.description, stats, overlay)
     if stats.found == 0:

@@ -110,11 +110,14 @@ def _twist(law, current: Extraction, desired: FeatureSet, depth_m: float) -> lis
 
 
 def _annotate(image: np.ndarray, ex: Extraction, camera: Camera, label: str) -> np.ndarray:
+    """:func:`draw_overlay` with the frame's name and mode, white on black at the bottom left."""
     out = draw_overlay(image, ex, camera)
     scale = max(1, int(round(max(out.shape[:2]) / 800)))
-    h = out.shape[0]
-    cv2.putText(out, label, (10, h - 12 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), 3 * scale, cv2.LINE_AA)
-    cv2.putText(out, label, (10, h - 12 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (255, 255, 255), scale, cv2.LINE_AA)
+    font, size = cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale
+    (w, h), base = cv2.getTextSize(label, font, size, scale)
+    y = out.shape[0] - 6 * scale
+    cv2.rectangle(out, (0, y - h - 6 * scale), (w + 12 * scale, out.shape[0]), (0, 0, 0), -1)
+    cv2.putText(out, label, (6 * scale, y - base // 2), font, size, (255, 255, 255), scale, cv2.LINE_AA)
     return out
 
 

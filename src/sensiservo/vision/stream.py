@@ -1,8 +1,9 @@
 """The target followed through an image stream (``sensiservo track``): full detection on the
 first frame, then the fast local search frame to frame, full detection again after a loss.
 
-Each frame's guess is the last corners moved on by their last frame-to-frame motion (constant
-velocity in the image; the previous corners when only one frame is known). The local search
+Each frame's guess is the last frame's corners. (Moving them on by their last frame-to-frame
+motion, a constant-velocity guess, held fewer frames of ViSP's hand-held ``mire-2``
+sequence, 154 vs 160 of 501: the jitter of a hand-held camera is not a velocity.) The local search
 (:func:`~sensiservo.vision.extract.track`, +/- 16 px) falls back to the full pipeline with
 the previous features (so the identity and corner labels carry over); when that fails too the
 frame is lost, and the next one is detected afresh, without ``previous``.
@@ -39,14 +40,10 @@ class StreamTracker:
     def __init__(self, camera: Camera, params: ExtractParams | None = None):
         self.camera, self.params = camera, params
         self._last: Extraction | None = None  # the last frame's result, when found
-        self._before: np.ndarray | None = None  # the corners of the frame before it, when found
 
     def guess(self) -> np.ndarray | None:
         """The predicted corners (A-D, px) for the next frame, or None (detect)."""
-        if self._last is None:
-            return None
-        c = self._last.corners_px
-        return c if self._before is None else 2 * c - self._before
+        return None if self._last is None else self._last.corners_px
 
     def update(self, image: np.ndarray) -> tuple[str, Extraction]:
         guess = self.guess()
@@ -56,7 +53,6 @@ class StreamTracker:
         else:
             ex = track(image, self.camera, guess, previous=self._last.features, params=self.params, fallback=True)
             mode = ("redetect" if ex.fallback else "track") if ex.found else "lost"
-        self._before = self._last.corners_px if (ex.found and self._last is not None) else None
         self._last = ex if ex.found else None
         return mode, ex
 
