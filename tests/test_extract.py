@@ -215,8 +215,9 @@ def test_to_json_dict_exact_keys():
 
 
 def test_previous_keeps_the_identity_through_45_degrees():
-    """About the optical axis past 45 deg, 'A = top-left' picks another physical corner;
-    matching to the previous frame keeps A on the same corner."""
+    """About the optical axis past 45 deg, 'A = top-left' would pick another physical corner;
+    matching to the previous frame keeps A on the same corner, and so does the long-side rule
+    without it (AB is the long side; tests/test_identity.py covers the full circle)."""
     prev = None
     for rz in np.arange(38.0, 56.0, 3.0):
         T = offset_pose(T_DES, [0, 0, -300, 0, 0, rz])
@@ -225,9 +226,9 @@ def test_previous_keeps_the_identity_through_45_degrees():
         assert ex.found, ex.reason
         assert errors(ex, T)[0].max() < 0.3, rz
         prev = ex.features
-    fresh = extract(img, CAM)  # at 53 deg without history: A is the corner towards the top-left
+    fresh = extract(img, CAM)  # at 53 deg without history: AB is the long side, A nearest the top-left of the two ends
     truth = CAM.project(TARGET.features(T).points)
-    assert np.abs(fresh.corners_px - np.roll(truth, -1, axis=0)).max() < 0.3 or np.abs(fresh.corners_px - np.roll(truth, 1, axis=0)).max() < 0.3
+    assert np.abs(fresh.corners_px - truth).max() < 0.3
 
 
 def test_previous_far_away_is_lost():

@@ -33,9 +33,16 @@ class ImageSensor:
     images: list = field(default_factory=list)
     n_tracked: int = 0  # frames measured by the local search
     n_full: int = 0  # frames that needed the full-frame pipeline
+    # identity reference for a first frame (no previous one): the smaller rotation from it
+    # resolves the rectangle's half-turn ambiguity (vision.identity.label_shift)
+    reference: FeatureSet | None = None
     _previous: FeatureSet | None = None
 
     def reset(self) -> None:
+        """A new run. The loops reset the sensor right after capturing the desired view: its
+        features become the identity reference of the run's first frame."""
+        if self._previous is not None:
+            self.reference = self._previous
         self._previous = None
         self.images.clear()
 
@@ -52,11 +59,11 @@ class ImageSensor:
         cam = self.believed or self.camera
         guess = cam.project(hint) if hint is not None else (cam.project(self._previous.points) if self._previous is not None else None)
         if guess is not None:  # track falls back to the full pipeline itself, and says so
-            ex = track(img, cam, guess, previous=self._previous, params=self.params, fallback=True)
+            ex = track(img, cam, guess, previous=self._previous, params=self.params, fallback=True, reference=self.reference)
             self.n_full += ex.fallback
             self.n_tracked += ex.found and not ex.fallback
         else:
-            ex = extract(img, cam, previous=self._previous, params=self.params)
+            ex = extract(img, cam, previous=self._previous, params=self.params, reference=self.reference)
             self.n_full += 1
         if not ex.found:
             self._previous = None

@@ -115,10 +115,19 @@ class Extraction:
 
 
 def extract(
-    image: np.ndarray, camera: Camera, previous: FeatureSet | None = None, params: ExtractParams | None = None
+    image: np.ndarray,
+    camera: Camera,
+    previous: FeatureSet | None = None,
+    params: ExtractParams | None = None,
+    reference: FeatureSet | None = None,
 ) -> Extraction:
     """Find the dark rectangle in ``image`` (uint8, grey ``(H, W)`` or BGR/BGRA ``(H, W, 3|4)``,
-    the size of ``camera``) and measure its features. See the module docstring."""
+    the size of ``camera``) and measure its features. See the module docstring.
+
+    Corner labels (``vision.identity.label_shift``): ``AB`` is a long side; ``previous`` (the
+    last frame's features) keeps the labels of the tracked target; without it ``reference``
+    (e.g. the desired view's features) resolves the half-turn ambiguity by the smaller rotation
+    from it."""
     t_start = time.perf_counter()
     p = params or _DEFAULT
     gray = _checked_gray(image, camera, "extract")
@@ -174,7 +183,7 @@ def extract(
             )
         if previous is None and (why := cut_off_target(poly_area(corners_px), r.inside_gray, r.outside_gray, cut, ip)):
             return _fail(f"partly_out_of_view: {why}", diag, t_start)
-        return _success(r, cand, camera, previous, diag, t_start)
+        return _success(r, cand, camera, previous, diag, t_start, reference)
 
     if last_why is not None:
         return _fail(f"inconsistent: the refined edges failed ({last_why})", diag, t_start)
@@ -193,9 +202,11 @@ def track(
     previous: FeatureSet | None = None,
     params: ExtractParams | None = None,
     fallback: bool = False,
+    reference: FeatureSet | None = None,
 ) -> Extraction:
     """Local search: refine the 4 edges starting from approximate corners ``guess_px`` (A-D,
-    distorted pixels), e.g. the previous frame's corners moved by the executed motion
+    distorted pixels), e.g. the previous frame's corners moved by the executed motion; the
+    found corners take the labels of the guessed ones they are nearest
     (``vision.tracking``: no Canny, no Hough; the same sub-pixel edges and acceptance tests as
     :func:`extract`: support, contrast, residual, convexity, border).
 
@@ -206,16 +217,16 @@ def track(
     t_start = time.perf_counter()
     p = params or _DEFAULT
     gray = _checked_gray(image, camera, "track")
-    ex = _track(gray, camera, np.asarray(guess_px, dtype=float).reshape(4, 2), previous, p, t_start)
+    ex = _track(gray, camera, np.asarray(guess_px, dtype=float).reshape(4, 2), p, t_start)
     if ex.found or not fallback:
         return ex
-    full = extract(gray, camera, previous, p)
+    full = extract(gray, camera, previous, p, reference)
     full.fallback = True
     full.diagnostics.update(track_failure=ex.reason, time_ms=round((time.perf_counter() - t_start) * 1e3, 2))
     return full
 
 
-def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, previous, p: ExtractParams, t_start: float) -> Extraction:
+def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams, t_start: float) -> Extraction:
     diag: dict = {"mode": "track"}
     margin = p.identity.border_margin_px
     if not np.all(np.isfinite(guess)):
@@ -228,7 +239,8 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, previous, p: Ext
     corners_px = camera.project(r.corners_xy)
     if not np.all(camera.in_image(corners_px, margin)):
         return _fail("partly_out_of_view: a tracked corner is outside the image or at its border", diag, t_start)
-    return _success(r, Candidate(corners_px, "track"), camera, previous, diag, t_start)
+    labels = FeatureSet.from_corners(camera.normalize(guess), areas=RECTANGLE_AREAS)  # A-D as guessed
+    return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
 
 
 def to_json_dict(extraction: Extraction) -> dict:
@@ -256,9 +268,9 @@ def _fail(reason: str, diag: dict, t_start: float) -> Extraction:
     return Extraction(False, reason, None, None, None, None, diag)
 
 
-def _success(r: Refined, cand: Candidate, camera: Camera, previous, diag: dict, t_start: float) -> Extraction:
+def _success(r: Refined, cand: Candidate, camera: Camera, previous, diag: dict, t_start: float, reference=None) -> Extraction:
     xy = r.corners_xy
-    shift = label_shift(camera.project(xy), xy, previous)
+    shift = label_shift(camera.project(xy), xy, previous, reference)
     xy = np.roll(xy, -shift, axis=0)
     fs = FeatureSet.from_corners(xy, areas=RECTANGLE_AREAS)
     roll = lambda a: np.roll(a, -shift, axis=0).round(4).tolist()  # noqa: E731

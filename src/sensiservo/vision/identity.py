@@ -7,9 +7,12 @@ which of its corners is ``A`` (docs/vision.md, step 4).
 - it must lie ``border_margin_px`` inside the image, and (without previous features) no dark
   region cut by the image border may be larger and about as dark: that is probably the
   target partly out of view, and the quadrilateral found something else;
-- its corners are clockwise in the image, ``A`` the corner towards the top-left, or, with the
-  previous features, the cyclic order that best matches them; line ``j`` runs through corners
-  ``j`` and ``j + 1`` (``FeatureSet.from_corners``).
+- its corner labels come from the target's geometry, not from the image axes: the corners are
+  clockwise in the image and ``AB`` is a long side (the 327.5 mm side), which fixes the labels
+  up to a half turn; the previous frame's features (tracking) fix them completely; without
+  them the *reference* (e.g. the desired view) picks the labelling with the smaller rotation
+  from it, and without a reference ``A`` is the end of a long side towards the top-left.
+  Line ``j`` runs through corners ``j`` and ``j + 1`` (``FeatureSet.from_corners``).
 """
 
 from __future__ import annotations
@@ -91,18 +94,46 @@ def cut_off_target(area_px: float, inside_gray: float, outside_gray: float, cut_
     )
 
 
-def label_shift(corners_px: np.ndarray, xy: np.ndarray, previous: FeatureSet | None) -> int:
-    """Cyclic shift that makes corner 0 the point A (corners clockwise in the image): the
-    corner whose direction from the centre is nearest the top-left, or with ``previous`` the
-    order nearest its points.
+def label_shift(
+    corners_px: np.ndarray,
+    xy: np.ndarray,
+    previous: FeatureSet | None,
+    reference: FeatureSet | None = None,
+    long_side_margin: float = 0.05,
+) -> int:
+    """Cyclic shift that makes corner 0 the point A (corners clockwise in the image).
 
-    >>> uv = np.array([[10.0, 0.0], [10.0, 10.0], [0.0, 10.0], [0.0, 0.0]])  # clockwise, A last
+    1. with ``previous``: the order nearest its points (tracking keeps the identity);
+    2. else ``AB`` must be a long side (on the normalized plane, the mean of the two opposite
+       sides larger by ``long_side_margin``): two labellings a half turn apart are left (all
+       four when the sides are about equal, e.g. a square seen at a slant);
+    3. of those, the one whose direction A->B is nearest the reference's (the smaller rotation
+       from the reference view), or without ``reference`` the one whose A is nearest the
+       top-left of the image.
+
+    >>> uv = np.array([[10.0, 0.0], [10.0, 5.0], [0.0, 5.0], [0.0, 0.0]])  # clockwise, A last
     >>> label_shift(uv, uv, None)
     3
+    >>> tall = np.array([[5.0, 0.0], [5.0, 10.0], [0.0, 10.0], [0.0, 0.0]])  # rotated 90 deg
+    >>> label_shift(tall, tall, None)  # AB a long side: A top-right (not the top-left corner), B below
+    0
     """
     if previous is not None:
         d = [np.sum((np.roll(xy, -k, axis=0) - previous.points) ** 2) for k in range(4)]
         return int(np.argmin(d))
+    L = np.linalg.norm(np.roll(xy, -1, axis=0) - xy, axis=1)
+    even, odd = L[0] + L[2], L[1] + L[3]
+    if even > (1 + long_side_margin) * odd:
+        shifts = [0, 2]
+    elif odd > (1 + long_side_margin) * even:
+        shifts = [1, 3]
+    else:
+        shifts = [0, 1, 2, 3]
+    if reference is not None:
+        ref = reference.points[1] - reference.points[0]
+        ang = [abs(np.angle(complex(*(xy[(k + 1) % 4] - xy[k])) / complex(*ref))) for k in shifts]
+        return int(shifts[int(np.argmin(ang))])
     v = corners_px - corners_px.mean(axis=0)
     v = v / np.linalg.norm(v, axis=1, keepdims=True)
-    return int(np.argmax(v @ np.array([-1.0, -1.0]) / np.sqrt(2)))
+    score = v @ np.array([-1.0, -1.0]) / np.sqrt(2)
+    return int(max(shifts, key=lambda k: score[k]))
