@@ -88,8 +88,36 @@ def test_features_not_found_and_bad_input(tmp_path):
     assert run("features", str(tmp_path / "missing.png")).returncode == 2
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), np.full((100, 100), 200, np.uint8))
-    r = run("features", str(small))
-    assert r.returncode == 2 and "give --camera" in r.stderr
+    r = run("features", str(small), "--json")  # any size: a nominal camera, said on stderr
+    assert r.returncode == 0 and "nominal pinhole 100 x 100" in r.stderr and not json.loads(r.stdout)["found"]
+    garbage = tmp_path / "garbage.png"
+    garbage.write_bytes(b"not an image")
+    r = run("features", str(garbage))
+    assert r.returncode == 2 and "cannot read" in r.stderr
+    assert run("features", str(blank), "--aspect", "-1").returncode == 2
+
+
+def test_features_on_any_image_size_without_a_camera(tmp_path):
+    """A 640 x 480 image of a pinhole camera, no --camera: the corners come from the pixels
+    (true projection within 0.3 px), the lines from the nominal camera of that size."""
+    import cv2
+    import numpy as np
+    from spatialmath import SE3
+
+    from sensiservo.sim import RectangleTarget
+    from sensiservo.sim.render import RenderSettings, render
+    from sensiservo.vision import Camera
+
+    cam = Camera(fx=700.0, fy=700.0, cx=322.0, cy=236.0, width=640, height=480)
+    target, T = RectangleTarget(), SE3.Trans(0.02, 0.01, -0.7) * SE3.Rz(0.3)
+    png = tmp_path / "vga.png"
+    cv2.imwrite(str(png), render(target, T, cam, RenderSettings(), np.random.default_rng(1)))
+    r = run("features", str(png), "--json")
+    assert r.returncode == 0, r.stderr
+    assert "nominal pinhole 640 x 480" in r.stderr
+    d = json.loads(r.stdout)
+    assert list(d) == ["found", "reason", "corners_px", "lines", "area"] and d["found"]
+    assert np.abs(np.array(d["corners_px"]) - cam.project(target.features(T).points)).max() < 0.3
 
 
 def test_run_end_to_end_on_rendered_images(tmp_path):

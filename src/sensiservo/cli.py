@@ -129,30 +129,52 @@ def _write_outputs(out: Path, sc, runs, summary) -> None:
 @app.command()
 def features(
     image: Path = typer.Argument(..., help="image file (PNG, JPEG, PGM, ...)"),
-    camera: Path | None = typer.Option(None, "--camera", help="camera TOML (keys width_px, height_px, fx, fy, cx, cy, distortion); default: the built-in camera"),
+    camera: Path | None = typer.Option(None, "--camera", help="camera TOML (keys width_px, height_px, fx, fy, cx, cy, distortion); default: the built-in camera for a 1626 x 1238 image, else a nominal pinhole of the image's size"),
     as_json: bool = typer.Option(False, "--json", help="print exactly the JSON contract on stdout"),
     overlay: Path | None = typer.Option(None, "--overlay", help="write the image with the found lines and corners"),
     aspect: float | None = typer.Option(None, "--aspect", help="expected width/height of the rectangle (rejects other dark quadrilaterals)"),
 ) -> None:
-    """Find the dark rectangle in an image file and print its features (sensiservo.vision.extract)."""
+    """Find the dark rectangle in an image file and print its features (sensiservo.vision.extract).
+
+    corners_px come from the pixels alone; the normalized lines and area use --camera, or
+    without it the built-in camera (1626 x 1238 images) or a nominal pinhole of the image's size
+    (vision.nominal: 60 deg across, no distortion); stderr says which.
+    """
+    import math
+
     import cv2
 
     from .vision import Camera
     from .vision.extract import ExtractParams, draw_overlay, extract, to_json_dict
+    from .vision.nominal import NOMINAL_HFOV_DEG, nominal_camera
 
+    if aspect is not None and not (aspect > 0 and math.isfinite(aspect)):
+        _fail(f"--aspect must be a positive number, got {aspect}")
     if not image.is_file():
         _fail(f"no such image file: {image}")
     img = cv2.imread(str(image), cv2.IMREAD_UNCHANGED)
-    if img is None:
+    if img is None or img.size == 0:
         _fail(f"cannot read {image} as an image")
     if img.dtype != "uint8":  # 16-bit PNG/PGM: scale to 8 bits, the extractor works on uint8
         img = cv2.convertScaleAbs(img, alpha=255.0 / max(1, int(img.max())))
-    try:
-        cam = Camera.from_toml(camera) if camera is not None else Camera.Example()
-    except (ValueError, OSError) as e:
-        _fail(f"camera file {camera}: {e}")
-    if (img.shape[1], img.shape[0]) != (cam.width, cam.height):
-        _fail(f"the image is {img.shape[1]}x{img.shape[0]} px but the camera is {cam.width}x{cam.height}; give --camera")
+    if img.ndim == 3 and img.shape[2] not in (1, 3, 4):
+        _fail(f"{image}: {img.shape[2]} channels, expected grey, BGR or BGRA")
+    h, w = img.shape[:2]
+    err = Console(stderr=True, soft_wrap=True)
+    if camera is not None:
+        try:
+            cam = Camera.from_toml(camera)
+        except (ValueError, OSError) as e:
+            _fail(f"camera file {camera}: {e}")
+        if (w, h) != (cam.width, cam.height):
+            _fail(f"the image is {w}x{h} px but the camera in {camera} is {cam.width}x{cam.height}")
+        err.print(f"camera: {camera}")
+    elif (w, h) == (Camera.Example().width, Camera.Example().height):
+        cam = Camera.Example()
+        err.print("camera: the built-in camera (1626 x 1238, Camera.Example); give --camera for yours")
+    else:
+        cam = nominal_camera(w, h)
+        err.print(f"camera: nominal pinhole {w} x {h}, {NOMINAL_HFOV_DEG:g} deg across, no distortion (lines and area indicative); give --camera for yours")
     ex = extract(img, cam, params=ExtractParams(aspect_ratio=aspect) if aspect else None)
     if overlay is not None:
         cv2.imwrite(str(overlay), draw_overlay(img, ex, cam))
