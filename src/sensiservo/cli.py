@@ -221,13 +221,12 @@ def features(
 def markers(
     image: Path = typer.Argument(..., help="image file (PNG, JPEG, PGM, ...)"),
     family: str = typer.Option("tag36h11", "--family", help="tag16h5 | tag25h9 | tag36h10 | tag36h11 | an ArUco dictionary (4x4_50 ... 7x7_1000, aruco_original, aruco_mip_36h12)"),
-    camera: Path | None = typer.Option(None, "--camera", help="camera TOML (as for `features`): the edge fit follows its distortion; default: no distortion, any image size"),
+    camera: Path | None = typer.Option(None, "--camera", help=CAMERA_HELP.split("; default")[0] + ": the edge fit follows its distortion; default: no distortion, any image size"),
     as_json: bool = typer.Option(False, "--json", help='print exactly {"markers": [{"family", "id", "corners_px"}]} on stdout'),
 ) -> None:
     """Find the fiducial markers of a family in an image: id and sub-pixel corners (top-left, top-right, bottom-right, bottom-left as printed)."""
     import cv2
 
-    from .vision import Camera
     from .vision.markers import MarkerError, detect_markers, dictionary, to_json_dict
 
     try:
@@ -243,10 +242,7 @@ def markers(
         img = cv2.convertScaleAbs(img, alpha=255.0 / max(1, int(img.max())))
     cam = None
     if camera is not None:
-        try:
-            cam = Camera.from_toml(camera)
-        except (ValueError, OSError) as e:
-            _fail(f"camera file {camera}: {e}")
+        cam = _load_camera(camera)
         if (img.shape[1], img.shape[0]) != (cam.width, cam.height):
             _fail(f"the image is {img.shape[1]}x{img.shape[0]} px but the camera is {cam.width}x{cam.height}")
     try:
@@ -284,6 +280,7 @@ def track(
     fast local search frame to frame, detection again after a loss (docs/vision.md)."""
     import os
 
+    from .report.progress import progress_bar
     from .track_command import TrackInputError, load_desired, open_stream, track_stream
     from .vision.extract import ExtractParams
 
@@ -291,8 +288,7 @@ def track(
         _fail(f"--depth-mm must be a positive distance in mm, got {depth_mm}")
     cam = _load_camera(camera)
     params = ExtractParams(aspect_ratio=aspect) if aspect else None
-    progress = Progress(TextColumn("track"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[found]}"), TimeElapsedColumn(),
-                        console=Console(stderr=True), disable=quiet or jsonl or not sys.stderr.isatty(), transient=True)  # fmt: skip
+    progress = progress_bar(quiet=quiet or jsonl, unit="frames")  # the one bar of every long command
     emit = (lambda rec: print(json.dumps(rec), flush=True)) if jsonl else None
     try:
         goal = load_desired(desired, cam, params) if desired is not None else None
@@ -300,9 +296,9 @@ def track(
         if goal is not None and not quiet:
             err.print(f"twist: the proposed law (PartiallyDecoupledIBVS defaults), open loop, every depth {depth_mm:g} mm (--depth-mm); [vx, vy, vz] m and [wx, wy, wz] rad per step, camera frame")
         with progress:
-            task = progress.add_task("track", total=src.count, found="")
+            task = progress.add_task("track", total=src.count)
             stats = track_stream(src, cam, emit, overlay, goal, depth_mm, params, max_frames,
-                                 on_frame=lambda s: progress.update(task, completed=s.frames, found=f"found {s.found}/{s.frames}"))  # fmt: skip
+                                 on_frame=lambda s: progress.update(task, completed=s.frames, description=f"track: found {s.found}"))  # fmt: skip
     except TrackInputError as e:
         _fail(str(e))
     except KeyboardInterrupt:
