@@ -13,9 +13,11 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from . import __version__
+from .calib.commands import app as calibrate_app
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Image-based visual servoing (Xu et al. 2017) and baselines.")
 err = Console(stderr=True, soft_wrap=True)  # error messages must stay greppable, not wrapped
+app.add_typer(calibrate_app, name="calibrate")
 
 
 MOVERS = ("arm", "ideal")

@@ -13,6 +13,7 @@ import numpy as np
 from spatialmath import SE3
 
 from ..vision import Camera
+from .errors import CalibrationError
 from .patterns import Detection
 
 __all__ = ["CalibrationError", "ViewResult", "IntrinsicsResult", "calibrate_intrinsics", "coverage_warnings", "MIN_VIEWS"]
@@ -24,10 +25,6 @@ MIN_TILTED = 3
 # A view is an outlier when its RMS error exceeds both of these (px; times the median view's).
 OUTLIER_PX, OUTLIER_FACTOR = 1.0, 5.0
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
-
-
-class CalibrationError(ValueError):
-    """A calibration that cannot be made from the data given (the CLI exits with 2)."""
 
 
 @dataclass(frozen=True)

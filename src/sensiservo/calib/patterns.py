@@ -32,6 +32,7 @@ KINDS = ("chessboard", "circles", "charuco")
 # Fewest points a view needs to constrain the calibration (calibrateCamera's own floor is 4;
 # a partial ChArUco view with fewer than this many corners is too weak to be worth keeping).
 MIN_POINTS = 6
+_FIND_SIDE_PX = 800
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
 
 
@@ -106,11 +107,10 @@ class Pattern:
         return (-self.circle_radius, -self.circle_radius)
 
     def object_points(self, ids: np.ndarray | None = None) -> np.ndarray:
-        """``(N, 3)`` float32 points of the grid (row by row), or those of the ChArUco ``ids``."""
+        """``(N, 3)`` points of the grid (row by row), or those of the ChArUco ``ids``."""
         nx, ny = self.grid
         j, i = np.mgrid[0:ny, 0:nx]
         P = np.column_stack([i.ravel(), j.ravel(), np.zeros(nx * ny)]) * self.square_m
-        P = P.astype(np.float32)
         return P if ids is None else P[np.asarray(ids, dtype=int).ravel()]
 
     @cached_property
@@ -125,7 +125,7 @@ class Pattern:
 
 
 class Detection(NamedTuple):
-    """One view: ``found``; ``image_points`` (N, 2) float32 px; ``object_points`` (N, 3) float32 m;
+    """One view: ``found``; ``image_points`` (N, 2) float32 px; ``object_points`` (N, 3) m;
     ``reason`` (why it was rejected; empty when found)."""
 
     found: bool
@@ -170,6 +170,27 @@ def _canonical(pts: np.ndarray, nx: int, ny: int) -> np.ndarray:
     return np.ascontiguousarray(g.reshape(-1, 2))
 
 
+def _small(gray: np.ndarray) -> tuple[np.ndarray, float]:
+    """The image at most :data:`_FIND_SIDE_PX` on its longer side, and the scale."""
+    k = min(1.0, _FIND_SIDE_PX / max(gray.shape))
+    return (gray if k == 1.0 else cv2.resize(gray, None, fx=k, fy=k, interpolation=cv2.INTER_AREA)), k
+
+
+def _find_chessboard(gray: np.ndarray, size: tuple[int, int]) -> np.ndarray | None:
+    """Full-resolution pixel estimates of the inner corners, found on a reduced copy: a failing
+    ``cv2.findChessboardCorners`` costs seconds to a minute at full resolution (the wrong size
+    given) and ~2 s at 800 px; ``cv2.findChessboardCornersSB`` catches what it misses. The
+    estimates are within a pixel or two; :func:`_refine` does the sub-pixel work at full size."""
+    small, k = _small(gray)
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
+    ok, pts = cv2.findChessboardCorners(small, size, None, flags)
+    if not ok:
+        ok, pts = cv2.findChessboardCornersSB(small, size, None, cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not ok:
+        return None
+    return (pts.reshape(-1, 2) + 0.5) / k - 0.5  # pixel centres at integers at both scales
+
+
 def _blob_detector(gray: np.ndarray):
     p = cv2.SimpleBlobDetector_Params()
     p.maxArea = 0.02 * gray.shape[0] * gray.shape[1]  # the default 5000 px^2 drops large circles
@@ -179,24 +200,18 @@ def _blob_detector(gray: np.ndarray):
 def detect(image: np.ndarray, pattern: Pattern) -> Detection:
     """Find ``pattern`` in ``image`` (grey or BGR, 8 or 16 bit) and refine it to sub-pixel.
 
-    Chessboard: ``cv2.findChessboardCorners`` then ``cv2.cornerSubPix`` (falling back to
-    ``cv2.findChessboardCornersSB``, sub-pixel by itself); circles: ``cv2.findCirclesGrid``
+    Chessboard: ``cv2.findChessboardCorners`` (falling back to ``cv2.findChessboardCornersSB``)
+    on a copy of at most 800 px, then ``cv2.cornerSubPix`` at full resolution; circles: ``cv2.findCirclesGrid``
     (blob centres, sub-pixel); ChArUco: ``cv2.aruco.CharucoDetector.detectBoard`` then
     ``cv2.cornerSubPix``. A view that fails says why in ``reason``.
     """
     gray = _gray(image)
     nx, ny = pattern.grid
     if pattern.kind == "chessboard":
-        flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-        ok, pts = cv2.findChessboardCorners(gray, (nx, ny), None, flags)
-        if ok:
-            pts = pts.reshape(-1, 2)
-            pts = _refine(gray, pts, _min_spacing(pts, nx, ny))
-        else:
-            ok, pts = cv2.findChessboardCornersSB(gray, (nx, ny), None, cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY)
-            if not ok:
-                return _none(f"no {nx} x {ny} chessboard found")
-            pts = pts.reshape(-1, 2)
+        pts = _find_chessboard(gray, (nx, ny))
+        if pts is None:
+            return _none(f"no {nx} x {ny} chessboard found")
+        pts = _refine(gray, pts, _min_spacing(pts, nx, ny))
         return Detection(True, _canonical(pts, nx, ny), pattern.object_points())
     if pattern.kind == "circles":
         ok, pts = cv2.findCirclesGrid(gray, (nx, ny), None, cv2.CALIB_CB_SYMMETRIC_GRID, _blob_detector(gray))
@@ -226,20 +241,24 @@ def _charuco_spacing(pts: np.ndarray, ids: np.ndarray, nx: int) -> float:
 
 
 def suggest_size(image: np.ndarray, pattern: Pattern, reach: int = 2) -> tuple[int, int] | None:
-    """A grid size near ``pattern``'s (within ``reach`` per axis) that *is* found in ``image``,
-    to tell the user what to fix when the given size is never found; None if none is."""
+    """The grid size that *is* in ``image`` when ``pattern``'s is never found, to tell the user
+    what to fix; None if none is. Chessboard: ``cv2.findChessboardCornersSBWithMeta`` with
+    ``CALIB_CB_LARGER`` (any size); circles: the sizes within ``reach`` per axis."""
     if pattern.kind == "charuco":
         return None  # detectBoard's reason already says it
     gray = _gray(image)
+    if pattern.kind == "chessboard":  # CALIB_CB_LARGER: the board found at any size from 3 x 3 up, its size in meta
+        ok, _, meta = cv2.findChessboardCornersSBWithMeta(_small(gray)[0], (3, 3), cv2.CALIB_CB_LARGER | cv2.CALIB_CB_NORMALIZE_IMAGE)
+        if not ok or meta is None:
+            return None
+        a, b = sorted(meta.shape, reverse=pattern.cols >= pattern.rows)
+        return None if (a, b) == (pattern.cols, pattern.rows) else (a, b)
     sizes = [(c, r) for c in range(max(2, pattern.cols - reach), pattern.cols + reach + 1) for r in range(max(2, pattern.rows - reach), pattern.rows + reach + 1)]
     sizes.sort(key=lambda s: abs(s[0] - pattern.cols) + abs(s[1] - pattern.rows))
     for c, r in sizes:
         if (c, r) in ((pattern.cols, pattern.rows), (pattern.rows, pattern.cols)):
             continue
-        if pattern.kind == "chessboard":
-            ok, _ = cv2.findChessboardCorners(gray, (c, r), None, cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK)
-        else:
-            ok, _ = cv2.findCirclesGrid(gray, (c, r), None, cv2.CALIB_CB_SYMMETRIC_GRID, _blob_detector(gray))
+        ok, _ = cv2.findCirclesGrid(gray, (c, r), None, cv2.CALIB_CB_SYMMETRIC_GRID, _blob_detector(gray))
         if ok:
             return (c, r)
     return None

@@ -21,8 +21,8 @@ corner that moves by 0.1 px moves in the image by 0.1 px. Blur and noise follow.
 >>> cam = Camera(900.0, 900.0, 319.5, 239.5, 640, 480)
 >>> p = Pattern("chessboard", 7, 5, 0.03)
 >>> img = render_pattern(p, SE3.Trans(0.09, 0.06, -0.5), cam, PatternRenderSettings(noise_gray=0))
->>> img.shape, int(img[5, 5]) < 120, int(img[239, 319]) < 60   # the background, a dark square at the centre
-((480, 640), True, True)
+>>> img.shape, int(img[5, 5]), int(img[212, 346]) < 60, int(img[266, 346]) > 180  # background, a dark and a white square
+((480, 640), 90, True, True)
 """
 
 from __future__ import annotations
