@@ -201,8 +201,9 @@ def detect(image: np.ndarray, pattern: Pattern) -> Detection:
     """Find ``pattern`` in ``image`` (grey or BGR, 8 or 16 bit) and refine it to sub-pixel.
 
     Chessboard: ``cv2.findChessboardCorners`` (falling back to ``cv2.findChessboardCornersSB``)
-    on a copy of at most 800 px, then ``cv2.cornerSubPix`` at full resolution; circles: ``cv2.findCirclesGrid``
-    (blob centres, sub-pixel); ChArUco: ``cv2.aruco.CharucoDetector.detectBoard`` then
+    on a copy of at most 800 px, then ``cv2.cornerSubPix`` at full resolution; circles:
+    ``cv2.findCirclesGrid`` (blob centres, sub-pixel; again with ``CALIB_CB_CLUSTERING`` if it
+    fails); ChArUco: ``cv2.aruco.CharucoDetector.detectBoard`` then
     ``cv2.cornerSubPix``. A view that fails says why in ``reason``.
     """
     gray = _gray(image)
@@ -214,7 +215,10 @@ def detect(image: np.ndarray, pattern: Pattern) -> Detection:
         pts = _refine(gray, pts, _min_spacing(pts, nx, ny))
         return Detection(True, _canonical(pts, nx, ny), pattern.object_points())
     if pattern.kind == "circles":
-        ok, pts = cv2.findCirclesGrid(gray, (nx, ny), None, cv2.CALIB_CB_SYMMETRIC_GRID, _blob_detector(gray))
+        blobs = _blob_detector(gray)
+        ok, pts = cv2.findCirclesGrid(gray, (nx, ny), None, cv2.CALIB_CB_SYMMETRIC_GRID, blobs)
+        if not ok:  # the clustering grid finder copes with stronger perspective
+            ok, pts = cv2.findCirclesGrid(gray, (nx, ny), None, cv2.CALIB_CB_SYMMETRIC_GRID | cv2.CALIB_CB_CLUSTERING, blobs)
         if not ok:
             return _none(f"no {nx} x {ny} circle grid found")
         return Detection(True, _canonical(pts.reshape(-1, 2), nx, ny), pattern.object_points())
