@@ -114,6 +114,8 @@ def hand_eye_cmd(
 
     if (images is None) == (pattern_poses is None):
         _fail("give exactly one of --images DIR (pattern views) and --pattern-poses FILE")
+    if camera_out is not None and (images is None or camera is not None):
+        _fail("--camera-out writes the camera calibrated from --images; it needs --images and no --camera")
     if method != "auto" and method not in HAND_EYE_METHODS:
         _fail(f"unknown --method {method!r}; choose from auto, {', '.join(HAND_EYE_METHODS)}")
     intr, left_out = None, []

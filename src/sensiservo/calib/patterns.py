@@ -120,8 +120,14 @@ class Pattern:
         return cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_m, self.marker_length, d)
 
     def describe(self) -> str:
-        what = {"chessboard": "inner corners", "circles": "circles", "charuco": "squares"}[self.kind]
-        return f"{self.cols} x {self.rows} {what} {self.kind} ({self.square_m * 1e3:g} mm)"
+        """``9 x 6 inner-corner chessboard (30 mm squares)``, ``7 x 5 circle grid (30 mm
+        spacing)``, ``10 x 7-square ChArUco board (30 mm squares)``."""
+        mm = f"{self.square_m * 1e3:g} mm"
+        if self.kind == "chessboard":
+            return f"{self.cols} x {self.rows} inner-corner chessboard ({mm} squares)"
+        if self.kind == "circles":
+            return f"{self.cols} x {self.rows} circle grid ({mm} spacing)"
+        return f"{self.cols} x {self.rows}-square ChArUco board ({mm} squares)"
 
 
 class Detection(NamedTuple):

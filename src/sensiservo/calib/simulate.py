@@ -59,7 +59,7 @@ class SimulatedViews:
     poses_csv: Path
     camera: Camera  # the truth
     T_ec: SE3  # the truth
-    n_planned: int
+    n_tried: int  # planned views tried (those the arm cannot reach are skipped)
 
 
 def simulate_views(sc: Scenario, out: Path, n_views: int, rng: np.random.Generator, pattern: Pattern = DEFAULT_PATTERN, pose_noise: PoseNoise | None = None) -> SimulatedViews:
@@ -80,8 +80,9 @@ def simulate_views(sc: Scenario, out: Path, n_views: int, rng: np.random.Generat
     for old in img_dir.glob("view_*.png"):
         old.unlink()
     plan = calibration_views(pattern, cam, 3 * n_views, rng)
-    rows, q, st = [], None, PatternRenderSettings()
+    rows, q, st, tried = [], None, PatternRenderSettings(), 0
     for T_pc in plan:
+        tried += 1
         try:
             q = setup.reach(T_tp * T_pc, seed=q)
         except PoseCommandError:
@@ -95,7 +96,7 @@ def simulate_views(sc: Scenario, out: Path, n_views: int, rng: np.random.Generat
             break
     poses = out / "poses.csv"
     write_poses(poses, rows, "flange poses of the simulated UP6 in its base frame (mm, rotation vector deg), reported with its repeatability noise")
-    return SimulatedViews(img_dir, poses, cam, setup.T_ec, len(plan))
+    return SimulatedViews(img_dir, poses, cam, setup.T_ec, tried)
 
 
 def calibration_errors(cam_true: Camera, cam: Camera, T_true: SE3, T_cal: SE3) -> dict:
@@ -142,7 +143,7 @@ def run_simulation(out: Path, sc: Scenario | None = None, n_views: int = 15, see
     write_toml(out / "calibrated.toml", {"camera": camera_table(intr.camera), "robot": robot}, "the calibrated camera and hand-eye as a scenario (sensiservo run --scenario)")
     believed = BelievedScenario.with_belief(sc, intr.camera, T_cal, views.T_ec)
     return {
-        "views": len(intr.used), "views_planned": views.n_planned, "out": str(out),
+        "views": len(intr.used), "views_tried": views.n_tried, "out": str(out),
         "intrinsics": intr.to_json(), "hand_eye": he.to_json(), "hand_eye_left_out": left_out,
         "truth": {"camera": camera_table(views.camera), "hand_eye_pose_mm_deg": pose_mm_deg(views.T_ec)},
         "errors": calibration_errors(views.camera, intr.camera, views.T_ec, T_cal),
