@@ -1,0 +1,5 @@
+"""``python -m sensiservo.cli``."""
+
+from . import app
+
+app()
