@@ -18,7 +18,7 @@ import numpy as np
 
 from .features import RECTANGLE_AREAS, FeatureSet
 from .vision import Camera
-from .vision.extract import ExtractParams, Extraction, draw_overlay, extract, to_json_dict
+from .vision.extract import ExtractParams, Extraction, extract, to_json_dict
 from .vision.sources import Frame, FrameSource, SourceError, open_source
 from .vision.stream import MODES, StreamTracker
 
@@ -109,16 +109,25 @@ def _twist(law, current: Extraction, desired: FeatureSet, depth_m: float) -> lis
     return [float(v) for v in res.twist]
 
 
-def _annotate(image: np.ndarray, ex: Extraction, camera: Camera, label: str) -> np.ndarray:
-    """:func:`draw_overlay` with the frame's name and mode, white on black at the bottom left."""
-    out = draw_overlay(image, ex, camera)
+def _annotate(image: np.ndarray, ex: Extraction, label: str, desired_px: np.ndarray | None, trails: list) -> np.ndarray:
+    """The frame drawn as ``sensiservo run`` draws its camera views (``report.camera_view``:
+    corners A-D as disks, their trails, the desired corners as squares), the failure reason if
+    the target is lost, and the frame's name and mode, white on black at the bottom left."""
+    from .report.camera_view import draw_features
+
+    out = draw_features(image, ex.corners_px if ex.found else None, desired_px, np.array(trails) if len(trails) > 1 else None)
     scale = max(1, int(round(max(out.shape[:2]) / 800)))
     font, size = cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale
+    if not ex.found:
+        cv2.putText(out, (ex.reason or "not found")[:90], (10, 30 * scale), font, 0.7 * scale, (0, 0, 255), scale, cv2.LINE_AA)
     (w, h), base = cv2.getTextSize(label, font, size, scale)
     y = out.shape[0] - 6 * scale
     cv2.rectangle(out, (0, y - h - 6 * scale), (w + 12 * scale, out.shape[0]), (0, 0, 0), -1)
     cv2.putText(out, label, (6 * scale, y - base // 2), font, size, (255, 255, 255), scale, cv2.LINE_AA)
     return out
+
+
+_TRAIL = 30  # frames of corner trail drawn in the overlay
 
 
 def track_stream(
@@ -140,6 +149,8 @@ def track_stream(
     tracker, stats = StreamTracker(camera, params), TrackStats()
     law = PartiallyDecoupledIBVS() if desired is not None else None
     writer = None
+    desired_px = camera.project(desired.points) if desired is not None else None
+    trails: list = []
     try:
         if overlay is not None:
             writer = _open_writer(overlay, source.fps or _OVERLAY_FPS, camera)
@@ -163,7 +174,8 @@ def track_stream(
             if emit is not None:
                 emit(rec)
             if writer is not None:
-                writer.write(_annotate(frame.image, ex, camera, f"{frame.name}  {mode}"))
+                trails = (trails + [np.asarray(ex.corners_px, float)])[-_TRAIL:] if ex.found else []
+                writer.write(_annotate(frame.image, ex, f"{frame.name}  {mode}", desired_px, trails))
             stats.add(frame, mode, (t0 - t_read) * 1e3, (t1 - t0) * 1e3, (c1 - c0) * 1e3, (time.perf_counter() - t0) * 1e3)
             if on_frame is not None:
                 on_frame(stats)
