@@ -167,7 +167,7 @@ def test_ill_conditioned_goes_to_svd_path(rng):
         th = np.arange(4) * eps
         fs = FeatureSet(points=cur.points, lines=np.column_stack([[0.1, 0.2, 0.3, 0.4], th]), areas=cur.areas, directions=np.ones(4))
         out, sw = np.empty(kernels.PROPOSED.size), np.empty(1)
-        kernels.proposed_step(fs.points, fs.lines, des.points, des.oriented_lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(fs.areas), law.kernel_params(), out, sw)
+        kernels.proposed_step(fs.points, fs.lines, des.points, des.oriented_lines, des.oriented_line_cs, des.area_values(), dep.points, dep.lines_z0, law.areas_array(fs.areas), law.kernel_params(), out, sw)
         assert out[kernels.PROPOSED.index("status")] == kernels.STATUS_ILL
         if cond is None:
             for engine in ("kernel", "reference"):
@@ -209,11 +209,11 @@ def test_batch_is_bit_equal_to_single_steps(rng):
     Zl = np.stack([s[2].lines_z0 for s in scenes])
     ar, prm = law.areas_array(des.areas), law.kernel_params()
     out, sw = np.empty((N, kernels.PROPOSED.size)), np.empty((N, 1))
-    Pd, Ld, Sd = (np.repeat(a[None], N, 0) for a in (des.points, des.oriented_lines, des.area_values()))
-    kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, out, sw)
+    Pd, Ld, Ldcs, Sd = (np.repeat(a[None], N, 0) for a in (des.points, des.oriented_lines, des.oriented_line_cs, des.area_values()))
+    kernels.proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, ar, prm, out, sw)
     o1, s1 = np.empty(kernels.PROPOSED.size), np.empty(1)
     for i in range(N):
-        kernels.proposed_step(P[i], L[i], des.points, des.oriented_lines, des.area_values(), Zp[i], Zl[i], ar, prm, o1, s1)
+        kernels.proposed_step(P[i], L[i], des.points, des.oriented_lines, des.oriented_line_cs, des.area_values(), Zp[i], Zl[i], ar, prm, o1, s1)
         assert np.array_equal(out[i], o1) and np.array_equal(sw[i], s1)
     ibvs = ClassicalIBVS()
     outi = np.empty((N, kernels.IBVS.size))
@@ -229,7 +229,7 @@ def test_plain_python_kernel_equals_compiled(rng):
     law = PartiallyDecoupledIBVS()
     for _ in range(20):
         cur, des, dep = scene(rng)
-        args = (cur.points, cur.oriented_lines, des.points, des.oriented_lines, des.area_values(), dep.points, dep.lines_z0, law.areas_array(cur.areas), law.kernel_params())
+        args = (cur.points, cur.oriented_lines, des.points, des.oriented_lines, des.oriented_line_cs, des.area_values(), dep.points, dep.lines_z0, law.areas_array(cur.areas), law.kernel_params())
         a, b = np.empty(kernels.PROPOSED.size), np.empty(kernels.PROPOSED.size)
         kernels.proposed_step(*args, a, np.empty(1))
         kernels.proposed_step.py_func(*args, b, np.empty(1))
@@ -269,7 +269,8 @@ def test_scalar_helpers_equal_their_numpy_twins(rng):
         np.testing.assert_allclose(kernels._lw_row(rho, np.cos(theta), np.sin(theta)), L_lw(np.array([[rho, theta]]))[0, :2], rtol=0, atol=1e-15)
         np.testing.assert_allclose(kernels._line_error(rho, theta, rho_d, theta_d, True, 0.0), line_difference([rho, theta], [rho_d, theta_d]), rtol=0, atol=1e-15)
         Lc, Ld = np.column_stack([rng.uniform(-0.6, 0.6, 4), rng.uniform(-np.pi, np.pi, 4)]), np.column_stack([rng.uniform(-0.6, 0.6, 4), rng.uniform(-np.pi, np.pi, 4)])
-        mu = kernels._angle_mean(Lc, Ld)
+        cs = lambda A: np.column_stack([np.cos(A[:, 1]), np.sin(A[:, 1])])  # noqa: E731
+        mu = kernels._angle_mean(cs(Lc), cs(Ld))
         assert mu == pytest.approx(float(circular_mean(wrap_angle(Lc[:, 1] - Ld[:, 1]))), abs=1e-14)
         ref = directed_line_difference(Lc, Ld)
         for j in range(4):

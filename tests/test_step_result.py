@@ -21,7 +21,7 @@ FIELDS = ("errors", "matrices", "parts", "gain_rotation", "monitor", "limited", 
 def eager_proposed(law, cur, des, dep):
     """The diagnostics read at once from a direct kernel call, slot by slot."""
     out, sw = np.empty(kernels.PROPOSED.size), np.empty(len(cur.areas))
-    kernels.proposed_step(cur.points, cur.oriented_lines, des.points, des.oriented_lines, des.area_values(), dep.points, dep.lines_z0,
+    kernels.proposed_step(cur.points, cur.oriented_lines, des.points, des.oriented_lines, des.oriented_line_cs, des.area_values(), dep.points, dep.lines_z0,
                           law.areas_array(cur.areas), law.kernel_params(), out, sw)
     r = kernels.PROPOSED.view(out)
     n, m, k = cur.n_points, cur.n_lines, len(cur.areas)

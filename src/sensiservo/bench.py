@@ -155,15 +155,15 @@ def batched_steps(n_scenes: int = 10_000, repeats: int = 7) -> dict[str, float]:
         views.append((sensor.observe(target, T).features, target.corners_camera(T)[:, 2]))
     pick = rng.integers(0, len(views), n_scenes)
     P = np.stack([views[i][0].points for i in pick])
-    L = np.stack([views[i][0].lines for i in pick])
+    L = np.stack([views[i][0].oriented_lines for i in pick])  # the form the law's kernel takes
     Zp = np.stack([views[i][1] for i in pick])
     Zl = Zp.copy()
-    Pd, Ld, Sd = (np.ascontiguousarray(np.repeat(a[None], n_scenes, 0)) for a in (des.points, des.lines, des.area_values()))
+    Pd, Ld, Ldcs, Sd = (np.ascontiguousarray(np.repeat(a[None], n_scenes, 0)) for a in (des.points, des.oriented_lines, des.oriented_line_cs, des.area_values()))
     law, ibvs = PartiallyDecoupledIBVS(), ClassicalIBVS()
     ar, prm = law.areas_array(des.areas), law.kernel_params()
     out_p, sw = np.empty((n_scenes, kernels.PROPOSED.size)), np.empty((n_scenes, 1))
     out_i = np.empty((n_scenes, kernels.IBVS.size))
-    fp = lambda: kernels.proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, ar, prm, out_p, sw)  # noqa: E731
+    fp = lambda: kernels.proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, ar, prm, out_p, sw)  # noqa: E731
     fi = lambda: kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), out_i)  # noqa: E731
     return {
         "batched_scene_step_us": 1e6 * _per_call(fp, 1, repeats) / n_scenes,

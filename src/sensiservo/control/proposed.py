@@ -317,7 +317,7 @@ class PartiallyDecoupledIBVS(ServoLaw):
         out = np.empty(kernels.PROPOSED.size)
         sw = np.empty(len(areas))
         kernels.proposed_step(
-            current.points, current.oriented_lines, desired.points, desired.oriented_lines, cached[1],
+            current.points, current.oriented_lines, desired.points, desired.oriented_lines, desired.oriented_line_cs, cached[1],
             depth.points, depth.lines_z0, self.areas_array(areas), self._params(), out, sw,
         )
         if out[_STATUS] != kernels.STATUS_OK:

@@ -119,6 +119,15 @@ class FeatureSet:
         return out
 
     @cached_property
+    def oriented_line_cs(self) -> np.ndarray:
+        """``(m, 2)`` cosines and sines of the oriented lines' angles (computed once per set:
+        the compiled law reads the desired set's every step)."""
+        t = self.oriented_lines[:, 1]
+        out = np.column_stack([np.cos(t), np.sin(t)])
+        out.flags.writeable = False
+        return out
+
+    @cached_property
     def _distances(self) -> tuple[np.ndarray, np.ndarray]:
         return area_distances(self.points, self.oriented_lines, self.areas)
 

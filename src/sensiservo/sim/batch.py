@@ -279,8 +279,13 @@ def run_batch(
         if r is not None:
             out.reason[i], alive[i] = stops.at_desired_pose(r), False
     areas = target.areas
-    d1, d2 = area_distances(Pd, directed_lines(Ld, polygon_line_directions(Pd, Ld)), areas)
+    # each scene's desired view in the oriented form the law uses, computed once for the run
+    Dd = polygon_line_directions(Pd, Ld)  # lines run corner j -> j+1
+    Ldo = directed_lines(Ld, Dd)
+    Ldcs = np.stack([np.cos(Ldo[..., 1]), np.sin(Ldo[..., 1])], axis=-1)  # FeatureSet.oriented_line_cs
+    d1, d2 = area_distances(Pd, Ldo, areas)
     Sd = d1 * d2  # FeatureSet.area_values of each scene's desired view
+    desired = (Pd, Ld, Dd, Ldo, Ldcs, Sd)
 
     def sense(idx, Tk):
         xy, lines, border, reason = sensor.observe(Tk, idx)
@@ -309,7 +314,7 @@ def run_batch(
             break
         if k >= n_motions:  # a servo step for every live scene
             Zp, Zl = st.zp[idx] * depth_scale, st.z0[idx] * depth_scale
-            twist, keep = _servo(law, kind, prm, ar, areas, P, L, Pd[idx], Ld[idx], Sd[idx], Zp, Zl, st.lt[idx] / depth_scale, idx, out)
+            twist, keep = _servo(law, kind, prm, ar, areas, P, L, [a[idx] for a in desired], Zp, Zl, st.lt[idx] / depth_scale, idx, out)
             idx, P, L, twist = idx[keep], P[keep], L[keep], twist[keep]
             if record:
                 for i, s in enumerate(idx):
@@ -351,14 +356,16 @@ def run_batch(
     return out
 
 
-def _servo(law, kind, prm, ar, areas, P, L, Pd, Ld, Sd, Zp, Zl, Zlt, idx, out):
-    """One law step for every live scene; returns (twists (k, 6), keep mask)."""
+def _servo(law, kind, prm, ar, areas, P, L, desired, Zp, Zl, Zlt, idx, out):
+    """One law step for every live scene (``desired``: the live scenes' ``(Pd, Ld, Dd, Ldo,
+    Ldcs, Sd)``); returns (twists (k, 6), keep mask)."""
     k = len(idx)
-    D, Dd = polygon_line_directions(P, L), polygon_line_directions(Pd, Ld)  # lines run corner j -> j+1
+    Pd, Ld, Dd, Ldo, Ldcs, Sd = desired
+    D = polygon_line_directions(P, L)  # lines run corner j -> j+1
     if kind == "proposed":
         res = np.empty((k, kernels.PROPOSED.size))
         sw = np.empty((k, len(areas)))
-        kernels.proposed_step_batch(P, directed_lines(L, D), Pd, directed_lines(Ld, Dd), Sd, Zp, Zl, ar, prm, res, sw)
+        kernels.proposed_step_batch(P, directed_lines(L, D), Pd, Ldo, Ldcs, Sd, Zp, Zl, ar, prm, res, sw)
         r = kernels.PROPOSED.view(res)
         monitor = r.gain < law.gain_rotation
     else:

@@ -18,11 +18,12 @@ from .rows import _angle_mean, _distance_row, _line_error, _lw_row, _point_rotat
 
 
 @_jit
-def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
+def proposed_step(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, areas, prm, out, sw):
     """One step of the partially decoupled law (eqs. 19-29 and the monitor, §III-C), into ``out``.
 
     ``P (n, 2)``, ``L (m, 2)``: current points and lines ``(rho, theta)``; ``Pd``, ``Ld``:
-    desired; ``Sd (k,)``: desired area sizes; ``Zp (n,)`` point depths, ``Zl (m,)`` the lines'
+    desired, ``Ldcs (m, 2)`` the cosines and sines of the desired line angles (constant over a
+    run: computed once by the caller); ``Sd (k,)``: desired area sizes; ``Zp (n,)`` point depths, ``Zl (m,)`` the lines'
     foot-point depths; ``areas (k, 3)`` int ``(point, line_a, line_b)``; ``prm``: see ``K_*``;
     ``sw (k,)`` receives every area's ``S_w`` (eq. 26).
     Same mathematics as :meth:`PartiallyDecoupledIBVS._command` with ``use_lambda_theta=False``
@@ -50,15 +51,16 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
     e_rho = 0.0
     g00 = g01 = g02 = g11 = g12 = 0.0
     b0 = b1 = b2 = 0.0
-    cs = np.empty((m, 2))  # cos, sin of every line angle: the L_lw rows and the area rows use them
+    cs = np.empty((m, 2))  # cos, sin of every line angle: L_lw, the mean error and the area rows use them
+    for j in range(m):
+        cs[j, 0] = math.cos(L[j, 1])
+        cs[j, 1] = math.sin(L[j, 1])
     undirected = prm[K_UNDIRECTED] != 0.0
-    mu = _angle_mean(L, Ld)  # the lines' common rotation about the optical axis
+    mu = _angle_mean(cs, Ldcs)  # the lines' common rotation about the optical axis
     for j in range(m):
         drho, dth = _line_error(L[j, 0], L[j, 1], Ld[j, 0], Ld[j, 1], undirected, mu)
         e_angle = max(e_angle, abs(dth))
         e_rho = max(e_rho, abs(drho))
-        cs[j, 0] = math.cos(L[j, 1])
-        cs[j, 1] = math.sin(L[j, 1])
         r0, r1 = _lw_row(L[j, 0], cs[j, 0], cs[j, 1])  # row of L_lw (eq. 19): [r0, r1, -1]
         tgt = -gain_w * dth
         g00 += r0 * r0
@@ -210,12 +212,12 @@ def proposed_step(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
 
 
 @_jit
-def proposed_step_batch(P, L, Pd, Ld, Sd, Zp, Zl, areas, prm, out, sw):
+def proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, areas, prm, out, sw):
     """:func:`proposed_step` for scenes ``s = 0..N-1``: ``P (N, n, 2)``, ``L (N, m, 2)``,
     ``Pd (N, n, 2)``, ``Ld (N, m, 2)``, ``Sd (N, k)``, ``Zp (N, n)``, ``Zl (N, m)``, ``out (N, P_OUT)``,
     ``sw (N, k)`` (each scene has its own desired features: with noise, each saw its own)."""
     for s in range(P.shape[0]):
-        proposed_step(P[s], L[s], Pd[s], Ld[s], Sd[s], Zp[s], Zl[s], areas, prm, out[s], sw[s])
+        proposed_step(P[s], L[s], Pd[s], Ld[s], Ldcs[s], Sd[s], Zp[s], Zl[s], areas, prm, out[s], sw[s])
 
 
 @_jit

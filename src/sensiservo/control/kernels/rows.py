@@ -64,16 +64,17 @@ def _line_error(rho, theta, rho_d, theta_d, undirected, mu):
 
 
 @_jit
-def _angle_mean(L, Ld):
-    """Circular mean of the wrapped directed angle errors of lines ``L`` against ``Ld``
-    (``(m, 2)`` each). NumPy twin: ``features.circular_mean``."""
+def _angle_mean(cs, dcs):
+    """Circular mean of the directed angle errors of lines with angle cosines and sines ``cs``
+    against desired ones ``dcs`` (``(m, 2)`` each): the error's sine and cosine come from the
+    difference formulas, so no trigonometric call is made per line. NumPy twin:
+    ``features.circular_mean`` of ``wrap(theta - theta*)``."""
     ss = 0.0
     cc = 0.0
-    for j in range(L.shape[0]):
-        dth = _wrap(L[j, 1] - Ld[j, 1])
-        ss += math.sin(dth)
-        cc += math.cos(dth)
-    if math.sqrt(ss * ss + cc * cc) > 1e-12 * L.shape[0]:
+    for j in range(cs.shape[0]):
+        ss += cs[j, 1] * dcs[j, 0] - cs[j, 0] * dcs[j, 1]  # sin(theta - theta*)
+        cc += cs[j, 0] * dcs[j, 0] + cs[j, 1] * dcs[j, 1]  # cos(theta - theta*)
+    if math.sqrt(ss * ss + cc * cc) > 1e-12 * cs.shape[0]:
         return math.atan2(ss, cc)
     return 0.0
 
