@@ -8,7 +8,10 @@ the target), before any sub-pixel work (docs/vision.md, steps 1-2).
    by orientation and position, and every 4 lines that pair into a convex quadrilateral are
    scored by how much of each side the segments cover; (b) the dark regions of the image at a
    few grey thresholds whose convex hull is a quadrilateral. Dark regions that touch the image
-   border are returned apart, as *cut regions* (a target partly out of view?).
+   border are returned apart, as *cut regions* (a target partly out of view?);
+3. **ranking**: the candidates are ordered by their edge evidence (``_evidence``: along every
+   whole side, the share of points darker just inside than just outside), so that the few the
+   refinement verifies are the likeliest.
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ class DetectParams:
     hough_threshold: int = 40
     hough_min_length_px: float = 40.0
     hough_max_gap_px: float = 6.0
-    max_line_groups: int = 16
+    max_line_groups: int = 24
+    min_side_coverage: float = 0.3  # least share of every side of a Hough quadrilateral its segments cover
     group_angle_deg: float = 2.0
     group_dist_px: float = 3.0
     # candidates
@@ -49,6 +53,8 @@ class DetectParams:
     min_corner_angle_deg: float = 25.0
     max_candidates: int = 8  # Hough quadrilaterals kept: 4 x this, best covered first
     min_contrast_gray: float = 20.0  # a grey range (1-99 %) below this has no dark regions
+    # ranking: grey levels compared this far each side of a candidate's sides
+    evidence_step_px: float = 2.0
 
 
 @dataclass
@@ -58,6 +64,7 @@ class Candidate:
     corners_px: np.ndarray  # (4, 2)
     source: str  # "hough", "contour" (a dark region), "track" (a prediction)
     score: float = 0.0  # Hough: least side coverage; contour: region area / hull area
+    evidence: float = 0.0  # least share of a side's points darker inside than outside (``_evidence``)
 
 
 @dataclass
@@ -70,7 +77,7 @@ class CutRegion:
 
 @dataclass
 class Detection:
-    candidates: list[Candidate]  # duplicates removed; Hough ones first
+    candidates: list[Candidate]  # duplicates removed; the best edge evidence first
     cut_regions: list[CutRegion]
     diagnostics: dict  # noise_gray, canny, n_segments, n_line_groups, n_candidates, n_partial_regions
 
@@ -91,9 +98,35 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
     hough = _hough_candidates(groups, camera, p, min_area)
     contour, cut = _contour_candidates(blurred, p, min_area)
     cands = _dedupe(hough + contour)
+    step = max(p.evidence_step_px * 2, noise * 4)
+    for c in cands:
+        c.evidence = _evidence(blurred, c.corners_px, p.evidence_step_px, step)
+    cands.sort(key=lambda c: -c.evidence)  # stable: Hough first among equals
     diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs))
     diag.update(n_line_groups=len(groups), n_candidates=len(cands), n_partial_regions=len(cut))
     return Detection(cands, cut, diag)
+
+
+def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24) -> float:
+    """Least share, over the 4 sides, of ``n`` points along the side (its ends left out) where
+    the grey level ``d_px`` outside exceeds that ``d_px`` inside by ``min_step``: the local
+    contrast along each whole side, whatever lies beyond it (a thin light margin, then
+    clutter). A cheap ranking of the candidates before the sub-pixel refinement."""
+    c = np.asarray(corners_px, dtype=np.float32)
+    centre = c.mean(axis=0)
+    s = np.linspace(0.1, 0.9, n, dtype=np.float32)[:, None]
+    worst = 1.0
+    for j in range(4):
+        a, b = c[j], c[(j + 1) % 4]
+        t = (b - a) / max(float(np.linalg.norm(b - a)), 1e-6)
+        nrm = np.array([t[1], -t[0]], np.float32)
+        if nrm @ (centre - a) > 0:
+            nrm = -nrm
+        pts = a + s * (b - a)
+        xy = np.concatenate([pts + d_px * nrm, pts - d_px * nrm]).reshape(1, -1, 2)
+        v = cv2.remap(img, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float32).ravel()
+        worst = min(worst, float(np.mean(v[:n] - v[n:] >= min_step)))
+    return worst
 
 
 def _dedupe(cands: list[Candidate], tol_px: float = 4.0) -> list[Candidate]:
@@ -226,7 +259,7 @@ def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min
     for k, (g, h1, h2) in enumerate(sides):
         L = np.abs(T[g, h1] - T[g, h2])
         cover[:, k] = np.abs(cov_at[g, h1] - cov_at[g, h2]) / np.maximum(L, 1e-12)
-    keep = np.min(cover, axis=1) >= 0.5
+    keep = np.min(cover, axis=1) >= p.min_side_coverage
     P, cover = P[keep], cover[keep]
     out: list[Candidate] = []
     for k in np.argsort(-np.min(cover, axis=1))[: 4 * p.max_candidates]:

@@ -52,6 +52,9 @@ __all__ = [
 ]
 
 _STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams}
+# the extractor's edges are tested by their local contrast (a side of a real target is often
+# bordered by a thin light margin and then dark clutter: ``RefineParams.local_contrast_px``)
+_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0)}
 
 
 @dataclass(frozen=True, init=False)
@@ -87,7 +90,7 @@ class ExtractParams:
         for stage, cls in _STAGES.items():
             names = {f.name for f in dataclasses.fields(cls)}
             known |= names
-            obj = given[stage] if given[stage] is not None else cls()
+            obj = given[stage] if given[stage] is not None else _STAGE_DEFAULTS.get(stage, cls())
             own = {k: v for k, v in by_name.items() if k in names}
             object.__setattr__(self, stage, dataclasses.replace(obj, **own) if own else obj)
         unknown = sorted(set(by_name) - known)
@@ -159,7 +162,7 @@ def extract(
             rejected.append(r.why)
     diag["n_verified"] = len(verified)
 
-    order = rank([r.corners_xy for _, r in verified], camera, previous, ip)
+    order = rank([r.corners_xy for _, r in verified], camera, previous, ip, [float(np.min(r.support)) for _, r in verified])
     if previous is not None and verified and not order:
         if cut or cut_quads:
             return _fail("partly_out_of_view: no candidate near the previous features, a dark region touches the border", diag, t_start)
@@ -187,10 +190,13 @@ def extract(
 
     if last_why is not None:
         return _fail(f"inconsistent: the refined edges failed ({last_why})", diag, t_start)
+    best = next((w for w in rejected if w != "corner near or beyond the border"), None)
     if cut or cut_quads:
-        return _fail("partly_out_of_view: the dark quadrilateral touches the image border", diag, t_start)
+        flaw = f" (the best-ranked candidate in view: {best})" if best else ""
+        return _fail(f"partly_out_of_view: the dark quadrilateral touches the image border{flaw}", diag, t_start)
     if cands:
-        why = "; ".join(sorted(set(rejected)))[:300]
+        why = f"best-ranked: {best}; all: " + "; ".join(sorted(set(rejected)))
+        why = why[:300]
         return _fail(f"not_found: {len(cands)} candidate quadrilateral(s), none with 4 supported edges ({why})", diag, t_start)
     return _fail("not_found: no dark quadrilateral in the image", diag, t_start)
 

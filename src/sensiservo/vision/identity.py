@@ -1,11 +1,11 @@
 """Identity: which of the verified quadrilaterals is the target, is all of it in view, and
 which of its corners is ``A`` (docs/vision.md, step 4).
 
-- the target is the largest accepted quadrilateral, or, with the previous frame's features,
+- the target is the largest accepted quadrilateral (weighted by its edge support), or, with the previous frame's features,
   the nearest one (within ``max_jump_frac`` of the previous diagonal); an optional shape
   prior (``aspect_ratio``) rejects quadrilaterals of the wrong proportions;
 - it must lie ``border_margin_px`` inside the image, and (without previous features) no dark
-  region cut by the image border may be larger and about as dark: that is probably the
+  region cut by the image border may be much larger and about as dark: that is probably the
   target partly out of view, and the quadrilateral found something else;
 - its corner labels come from the target's geometry, not from the image axes: the corners are
   clockwise in the image and ``AB`` is a long side (the 327.5 mm side), which fixes the labels
@@ -40,6 +40,10 @@ class IdentityParams:
     # inside, is probably the target partly out of view: found=False rather than a wrong
     # identity (None: no such check)
     partial_dark_frac: float | None = 0.25
+    # ... and at least this many times the candidate's area: a dark region of about the
+    # candidate's size is as likely background (mire-2's black cloth across the top, 1.05 x
+    # the square) as a cut-off target, and the candidate has 4 supported edges of its own
+    partial_area_ratio: float = 1.5
     # Optional shape prior: the target's width / height (e.g. 0.3275 / 0.2). A candidate whose
     # mean opposite-side length ratio on the normalized plane differs by more than
     # ``aspect_tolerance`` (relative) is rejected -- e.g. a dark square sticker when the target
@@ -63,15 +67,21 @@ def aspect_mismatch(corners_xy: np.ndarray, p: IdentityParams) -> str | None:
     return f"aspect ratio {a:.2f}, expected {want:.2f}" if abs(a / want - 1) > p.aspect_tolerance else None
 
 
-def rank(corners_xy: list[np.ndarray], camera: Camera, previous: FeatureSet | None, p: IdentityParams) -> list[int]:
-    """Indices of the quadrilaterals (normalized corners), best first: the largest in the image,
-    or with ``previous`` the nearest to its points, those farther than ``max_jump_frac`` of
-    its diagonal left out."""
+def rank(
+    corners_xy: list[np.ndarray], camera: Camera, previous: FeatureSet | None, p: IdentityParams, support: list[float] | None = None
+) -> list[int]:
+    """Indices of the quadrilaterals (normalized corners), best first: the largest in the image
+    (its area weighted by the square of ``support``, the least edge support of each, when
+    given: a quadrilateral joining the target to a strip of clutter is larger but one of its
+    sides is only partly an edge), or with ``previous`` the nearest to its points, those
+    farther than ``max_jump_frac`` of its diagonal left out."""
     if not corners_xy:
         return []
     if previous is None:
-        areas = [poly_area(camera.project(xy)) for xy in corners_xy]
-        return list(np.argsort(areas)[::-1])
+        areas = np.array([poly_area(camera.project(xy)) for xy in corners_xy])
+        if support is not None:
+            areas = areas * np.asarray(support, dtype=float) ** 2
+        return [int(i) for i in np.argsort(-areas, kind="stable")]
     prev = previous.points
     diag = max(np.linalg.norm(prev[0] - prev[2]), np.linalg.norm(prev[1] - prev[3]))
     dist = np.asarray([min(np.mean(np.linalg.norm(np.roll(xy, -k, axis=0) - prev, axis=1)) for k in range(4)) for xy in corners_xy])
@@ -81,11 +91,11 @@ def rank(corners_xy: list[np.ndarray], camera: Camera, previous: FeatureSet | No
 def cut_off_target(area_px: float, inside_gray: float, outside_gray: float, cut_regions: list[CutRegion], p: IdentityParams) -> str | None:
     """Why the quadrilateral of ``area_px`` (grey ``inside_gray`` inside its edges,
     ``outside_gray`` outside) is probably not the target: a dark region cut by the image
-    border is larger and about as dark. None if there is none (or the rule is off)."""
+    border is larger (``partial_area_ratio``) and about as dark. None if there is none (or the rule is off)."""
     if p.partial_dark_frac is None:
         return None
     level = inside_gray + p.partial_dark_frac * (outside_gray - inside_gray)
-    bigger = [q for q in cut_regions if q.area_px > area_px and q.mean_gray <= level]
+    bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and q.mean_gray <= level]
     if not bigger:
         return None
     return (

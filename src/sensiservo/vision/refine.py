@@ -38,12 +38,19 @@ class RefineParams:
     min_support: float = 0.6  # share of a side's profiles that show the edge and fit the line
     min_contrast_gray: float = 20.0
     max_rms_px: float = 1.0
+    # None: a profile's contrast is the mean grey level beyond ``centroid_halfwidth_px`` outside
+    # minus that inside. A number L: it is measured locally, the brightest level within L px
+    # outside the edge minus the mean within L px inside, so that a side bordered by a thin
+    # light margin and then dark clutter (a box's edge on a dark ground) still shows its edge.
+    local_contrast_px: float | None = None
 
     def __post_init__(self) -> None:
         if self.centroid_halfwidth_px <= 0 or self.profile_halfwidth_px < self.centroid_halfwidth_px + 1:
             raise ValueError("RefineParams: need 0 < centroid_halfwidth_px <= profile_halfwidth_px - 1")
         if not (0 < self.min_support <= 1):
             raise ValueError("RefineParams.min_support must lie in (0, 1]")
+        if self.local_contrast_px is not None and self.local_contrast_px < 1:
+            raise ValueError("RefineParams.local_contrast_px must be None or >= 1")
         if self.sample_step_px <= 0 or self.refine_iterations < 1:
             raise ValueError("RefineParams: sample_step_px must be > 0 and refine_iterations >= 1")
 
@@ -113,7 +120,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             both = camera.project(np.concatenate([pts, pts + normals[j] * (1.0 / f)]))  # one OpenCV call
             uv, nv = both[: len(pts)], both[len(pts) :] - both[: len(pts)]
             nv /= np.linalg.norm(nv, axis=1, keepdims=True)
-            e, con, valid, lvl = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray)
+            e, con, valid, lvl = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px)
             good = valid & (np.abs(e) <= W - R)
             if good.sum() < max(8, 0.3 * len(s)):
                 return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
@@ -175,8 +182,10 @@ def _median(a: np.ndarray) -> float:
     return float(p[k]) if n % 2 else float(0.5 * (p[k - 1] + np.min(p[k:])))
 
 
-def _edge_offsets(gray_f, uv, nv, W, R, min_contrast):
-    """Sub-pixel edge position along each normal profile (px from ``uv``, positive outward)."""
+def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None):
+    """Sub-pixel edge position along each normal profile (px from ``uv``, positive outward),
+    the profile's contrast (``RefineParams.local_contrast_px``), whether it shows the edge, and
+    the mean grey levels inside / outside."""
     dt = 0.5
     t = np.arange(-W, W + dt / 2, dt, dtype=np.float32)
     uv32, nv32 = uv.astype(np.float32), nv.astype(np.float32)
@@ -204,6 +213,14 @@ def _edge_offsets(gray_f, uv, nv, W, R, min_contrast):
     mean_lo = np.where(n_lo > 0, (pm * lo_side).sum(axis=1) / np.maximum(n_lo, 1), np.nan)
     mean_hi = np.where(n_hi > 0, (pm * hi_side).sum(axis=1) / np.maximum(n_hi, 1), np.nan)
     con = mean_hi - mean_lo
+    if local_px is not None:
+        rel = tm[None, :] - e[:, None]
+        near_out = (rel >= 0.5) & (rel <= local_px)
+        near_in = (rel <= -0.5) & (rel >= -local_px)
+        n_in = near_in.sum(axis=1)
+        hi_lvl = np.where(near_out.any(axis=1), np.max(np.where(near_out, pm, -np.inf), axis=1), np.nan)
+        lo_lvl = np.where(n_in > 0, (pm * near_in).sum(axis=1) / np.maximum(n_in, 1), np.nan)
+        con = hi_lvl - lo_lvl
     valid = inside & (n_lo > 0) & (n_hi > 0) & (con >= min_contrast) & (dmax > 0)
     return e, np.nan_to_num(con), valid, (np.nan_to_num(mean_lo), np.nan_to_num(mean_hi))
 

@@ -1,0 +1,96 @@
+"""The finder on what real photographs show: a side bordered by a thin light margin and then
+dark clutter (checked against the drawn geometry), a dark background region of about the
+target's size touching the border, and ViSP's real ``mire-2`` sequence against the independent
+reference corners of tests/data/mire2_corners.json (scripts/mire2_reference.py)."""
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from sensiservo.vision.camera import Camera
+from sensiservo.vision.detect import CutRegion
+from sensiservo.vision.extract import ExtractParams, extract
+from sensiservo.vision.identity import IdentityParams, cut_off_target
+from sensiservo.vision.nominal import nominal_camera
+from sensiservo.vision.refine import RefineParams, refine
+
+MIRE2 = Path("/usr/share/visp-images-data/ViSP-images/mire-2")
+REF = Path(__file__).parent / "data" / "mire2_corners.json"
+
+
+def _thin_margin_image(scale=8):
+    """A dark square (grey 40) on a light ground (200) whose right side is followed by a 2.5 px
+    light margin and then dark clutter (50): drawn at ``scale`` x and area-averaged, so the
+    true corners are exact."""
+    h, w = 240, 320
+    big = np.full((h * scale, w * scale), 200, np.uint8)
+    x0, y0, x1, y1 = 80.0, 60.0, 200.0, 180.0
+    s = lambda v: int(round(v * scale))  # noqa: E731
+    big[s(y0 - 30) : s(y1 + 30), s(x1 + 2.5) : s(x1 + 60)] = 50  # clutter beyond the margin
+    big[s(y0) : s(y1), s(x0) : s(x1)] = 40
+    img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
+    img = cv2.GaussianBlur(img, (0, 0), 0.8)
+    # pixel centres at integer coordinates: the edge at x1 lies at x1 - 0.5
+    truth = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) - 0.5
+    return img, truth
+
+
+def test_local_contrast_supports_a_side_with_a_thin_light_margin():
+    img, truth = _thin_margin_image()
+    cam = nominal_camera(img.shape[1], img.shape[0])
+    start = truth + np.array([[1.5, -1.0], [-1.0, 1.5], [1.0, 1.0], [-1.5, -1.0]])
+    g = img.astype(np.float32)
+    plain = refine(g, cam, start, RefineParams())  # contrast 4-8 px out: the dark clutter
+    assert not plain.ok and "1" in plain.why, plain.why
+    local = refine(g, cam, start, RefineParams(local_contrast_px=3.0))
+    assert local.ok, local.why
+    err = np.linalg.norm(cam.project(local.corners_xy) - truth, axis=1)
+    # the free sides are exact; the margin's falling step, 2.5 px out, pulls the derivative
+    # centroid of the right side ~0.2 px inwards (measured 0.19 px)
+    assert err[[0, 3]].max() < 0.01 and err[[1, 2]].max() < 0.3, err
+    ex = extract(img, cam)  # the extractor's default measures contrast locally
+    assert ex.found, ex.reason
+    e = min(np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - truth, axis=1).max() for k in range(4))
+    assert e < 0.3
+
+
+def test_cut_region_of_about_the_targets_size_is_not_taken_for_the_target():
+    """A dark region touching the border counts as the target partly out of view only when it
+    is about as dark and clearly (``partial_area_ratio``) larger."""
+    p = IdentityParams()
+    same_size = [CutRegion(area_px=1.05 * 20000, mean_gray=60.0)]
+    assert cut_off_target(20000, 50.0, 150.0, same_size, p) is None
+    larger = [CutRegion(area_px=1.6 * 20000, mean_gray=60.0)]
+    assert "touches the image border" in cut_off_target(20000, 50.0, 150.0, larger, p)
+    brighter = [CutRegion(area_px=3 * 20000, mean_gray=90.0)]  # 40 % of the contrast brighter
+    assert cut_off_target(20000, 50.0, 150.0, brighter, p) is None
+
+
+@pytest.mark.skipif(not MIRE2.is_dir(), reason=f"{MIRE2} is missing (Debian package visp-images-data)")
+def test_mire2_detection_rate_and_accuracy():
+    """Every 10th frame of mire-2 with a reference: the rate and accuracy measured with
+    scripts/vision_real.py --step 10 (docs/vision.md, "Real photographs: status"); the error of
+    a frame is over the best of the 4 cyclic labellings (the square has no marked corner)."""
+    ref = json.loads(REF.read_text())["frames"]
+    cam = nominal_camera(384, 288)
+    found, wrong, errs = 0, 0, []
+    keys = [k for k, c in sorted(ref.items()) if c is not None and int(k) % 10 == 0]
+    for key in keys:
+        g = cv2.imread(str(MIRE2 / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
+        ex = extract(g, cam)
+        if not ex.found:
+            continue
+        r = np.asarray(ref[key])
+        e = min((np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - r, axis=1) for k in range(4)), key=np.max)
+        if e.max() > 3.0:
+            wrong += 1
+        else:
+            found += 1
+            errs.append(e)
+    assert len(keys) == 50
+    assert found >= 24 and wrong <= 1, (found, wrong)
+    e = np.concatenate(errs)
+    assert np.median(e) < 1.0 and np.percentile(e, 90) < 1.5, (np.median(e), np.percentile(e, 90))
