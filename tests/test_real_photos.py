@@ -91,6 +91,6 @@ def test_mire2_detection_rate_and_accuracy():
             found += 1
             errs.append(e)
     assert len(keys) == 50
-    assert found >= 24 and wrong <= 1, (found, wrong)
-    e = np.concatenate(errs)
-    assert np.median(e) < 1.0 and np.percentile(e, 90) < 1.5, (np.median(e), np.percentile(e, 90))
+    assert found >= 30 and wrong <= 1, (found, wrong)  # measured 31 and 0
+    e = np.concatenate(errs)  # measured median 0.92 px, p90 1.35 px
+    assert np.median(e) < 1.0 and np.percentile(e, 90) < 1.4, (np.median(e), np.percentile(e, 90))

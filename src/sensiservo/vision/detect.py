@@ -39,10 +39,10 @@ class DetectParams:
     canny_high: float | None = None
     canny_min_high: float = 40.0  # floor of the automatic high threshold (Sobel units)
     # Hough (cv2.HoughLinesP)
-    hough_threshold: int = 40
-    hough_min_length_px: float = 40.0
+    hough_threshold: int = 30
+    hough_min_length_px: float = 30.0
     hough_max_gap_px: float = 6.0
-    max_line_groups: int = 24
+    max_line_groups: int = 32
     min_side_coverage: float = 0.3  # least share of every side of a Hough quadrilateral its segments cover
     group_angle_deg: float = 2.0
     group_dist_px: float = 3.0
@@ -51,7 +51,7 @@ class DetectParams:
     max_area_frac: float = 0.9
     min_side_px: float = 25.0
     min_corner_angle_deg: float = 25.0
-    max_candidates: int = 8  # Hough quadrilaterals kept: 4 x this, best covered first
+    max_candidates: int = 12  # Hough quadrilaterals kept: 4 x this, best covered first
     min_contrast_gray: float = 20.0  # a grey range (1-99 %) below this has no dark regions
     # ranking: grey levels compared this far each side of a candidate's sides
     evidence_step_px: float = 2.0
