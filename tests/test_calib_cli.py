@@ -50,6 +50,17 @@ def test_camera_json_and_camera_file(image_dir, tmp_path):
     sc = load_scenario(out, check_view=False)  # and a scenario with that camera
     assert sc.true_camera().cy == pytest.approx(j["cy"])
 
+    from sensiservo.vision.camera_files import load_camera
+
+    yml = tmp_path / "cam.yaml"  # OpenCV FileStorage by extension, read back as --camera reads it
+    r = invoke("camera", str(image_dir), *ARGS, "--json", "--out", str(yml))
+    assert r.exit_code == 0, r.output
+    cy = load_camera(yml)
+    assert (cy.fx, cy.cy, cy.width) == (pytest.approx(j["fx"]), pytest.approx(j["cy"]), 640)
+    assert "opencv-matrix" in yml.read_text()
+    r = invoke("camera", str(image_dir), *ARGS, "--out", str(tmp_path / "cam.ini"))
+    assert r.exit_code == 2 and ".toml" in r.stderr
+
 
 @pytest.mark.parametrize(
     "args, needle",

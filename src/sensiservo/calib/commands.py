@@ -18,6 +18,7 @@ from rich.table import Table
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Calibrate the camera (intrinsics) and the hand-eye from images and robot poses (docs/calibration.md).")
 _err = Console(stderr=True, soft_wrap=True)
 
+CAMERA_FILE_SUFFIXES = (".toml", ".yaml", ".yml", ".xml")  # calib.files.write_camera
 _PATTERN = typer.Option("chessboard", "--pattern", help="chessboard | circles (symmetric grid) | charuco")
 _COLS = typer.Option(9, "--cols", help="chessboard: inner corners per row; circles: circles per row; charuco: squares per row")
 _ROWS = typer.Option(6, "--rows", help="the same per column")
@@ -57,20 +58,22 @@ def camera_cmd(
     pattern: str = _PATTERN, cols: int = _COLS, rows: int = _ROWS, square_mm: float = _SQUARE,
     marker_mm: float | None = _MARKER, dictionary: str = _DICT,
     as_json: bool = typer.Option(False, "--json", help="print the result JSON on stdout, nothing else"),
-    out: Path | None = typer.Option(None, "--out", help="write the camera file (TOML [camera]: read by --camera options and as a scenario)"),
+    out: Path | None = typer.Option(None, "--out", help="write the camera file: .toml (the project's [camera] table: read by --camera options and as a scenario) or .yaml/.yml/.xml (OpenCV FileStorage)"),
 ) -> None:  # fmt: skip
     """Camera intrinsics (fx, fy, cx, cy, k1, k2, p1, p2, k3) from views of a pattern."""
-    from .files import write_camera_toml
     from .errors import CalibrationError
+    from .files import write_camera
     from .pipeline import calibrate_camera_files
 
+    if out is not None and out.suffix.lower() not in CAMERA_FILE_SUFFIXES:
+        _fail(f"--out {out}: a camera file ends in .toml (the project's) or .yaml/.yml/.xml (OpenCV FileStorage)")
     pat = _pattern(pattern, cols, rows, square_mm, marker_mm, dictionary)
     try:
         res = calibrate_camera_files(_images(images), pat)
     except CalibrationError as e:
         _fail(str(e))
     if out is not None:
-        write_camera_toml(res.camera, out, f"sensiservo calibrate camera: {pat.describe()}, {len(res.used)} of {len(res.views)} views, RMS {res.rms_px:.4f} px")
+        write_camera(res.camera, out, f"sensiservo calibrate camera: {pat.describe()}, {len(res.used)} of {len(res.views)} views, RMS {res.rms_px:.4f} px")
     _warn(res.warnings)
     if as_json:
         sys.stdout.write(json.dumps(res.to_json()) + "\n")
@@ -107,7 +110,7 @@ def hand_eye_cmd(
     camera_out: Path | None = typer.Option(None, "--camera-out", help="with --images and no --camera: also write the calibrated camera file"),
 ) -> None:  # fmt: skip
     """Eye-in-hand calibration T_ec (camera in the flange frame) with all five cv2.calibrateHandEye methods."""
-    from .files import write_camera_toml, write_hand_eye_toml
+    from .files import write_camera, write_hand_eye_toml
     from .handeye import HAND_EYE_METHODS
     from .errors import CalibrationError
     from .pipeline import hand_eye_from_images, hand_eye_from_pose_files
@@ -116,6 +119,8 @@ def hand_eye_cmd(
         _fail("give exactly one of --images DIR (pattern views) and --pattern-poses FILE")
     if camera_out is not None and (images is None or camera is not None):
         _fail("--camera-out writes the camera calibrated from --images; it needs --images and no --camera")
+    if camera_out is not None and camera_out.suffix.lower() not in CAMERA_FILE_SUFFIXES:
+        _fail(f"--camera-out {camera_out}: a camera file ends in .toml (the project's) or .yaml/.yml/.xml (OpenCV FileStorage)")
     if method != "auto" and method not in HAND_EYE_METHODS:
         _fail(f"unknown --method {method!r}; choose from auto, {', '.join(HAND_EYE_METHODS)}")
     intr, left_out = None, []
@@ -138,7 +143,7 @@ def hand_eye_cmd(
     if out is not None:
         write_hand_eye_toml(chosen.T_ec, out, f"sensiservo calibrate hand-eye: {chosen.method}, {res.spread.n_poses} poses, board spread {chosen.board_spread_mm:.3f} mm")
     if camera_out is not None and intr is not None:
-        write_camera_toml(intr.camera, camera_out, f"sensiservo calibrate hand-eye: {len(intr.used)} views, RMS {intr.rms_px:.4f} px")
+        write_camera(intr.camera, camera_out, f"sensiservo calibrate hand-eye: {len(intr.used)} views, RMS {intr.rms_px:.4f} px")
     for name, why in left_out:
         _err.print(f"[yellow]left out:[/] {escape(name)}: {escape(why)}")
     _warn((intr.warnings if intr else []) + res.warnings)

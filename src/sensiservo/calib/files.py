@@ -8,8 +8,9 @@
   (``ArmMover.for_scenario``).
 
 The calibration's figures (RMS error, method, residuals) go in ``#`` comments above the table.
-(The OpenCV-YAML and ROS ``camera_info`` writers of ``vision.camera_files`` can replace
-:func:`write_camera_toml`'s body once they land; the TOML layout stays the scenario's.)
+:func:`write_camera` picks the format by extension: ``.toml`` the table above, ``.yaml``,
+``.yml`` or ``.xml`` OpenCV FileStorage (``vision.camera_files.save_camera``, which ``--camera``
+reads back).
 
 >>> import tempfile, os
 >>> from sensiservo.vision import Camera
@@ -28,7 +29,7 @@ from spatialmath import SE3
 from ..vision import Camera
 from .handeye import pose_mm_deg
 
-__all__ = ["camera_table", "hand_eye_table", "write_camera_toml", "write_hand_eye_toml", "write_toml"]
+__all__ = ["camera_table", "hand_eye_table", "write_camera", "write_camera_toml", "write_hand_eye_toml", "write_toml"]
 
 
 def _value(v) -> str:
@@ -68,6 +69,21 @@ def write_toml(path, tables: dict[str, dict], comment: str = "") -> None:
 def write_camera_toml(cam: Camera, path, comment: str = "") -> None:
     """The camera file (see the module docstring)."""
     write_toml(path, {"camera": camera_table(cam)}, comment)
+
+
+def write_camera(cam: Camera, path, comment: str = "") -> None:
+    """The camera file in the format of ``path``'s extension: TOML (:func:`write_camera_toml`,
+    with ``comment``), or OpenCV FileStorage for ``.yaml``/``.yml``/``.xml``. Anything else is a
+    ValueError naming the extensions."""
+    from ..vision.camera_files import save_camera
+
+    suffix = Path(path).suffix.lower()
+    if suffix == ".toml":
+        write_camera_toml(cam, path, comment)
+    elif suffix in (".yaml", ".yml", ".xml"):
+        save_camera(cam, path, format="opencv")
+    else:
+        raise ValueError(f"{path}: a camera file ends in .toml (the project's) or .yaml/.yml/.xml (OpenCV FileStorage)")
 
 
 def write_hand_eye_toml(T_ec: SE3, path, comment: str = "") -> None:
