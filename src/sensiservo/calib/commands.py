@@ -15,8 +15,10 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from ..exits import err, read_camera
+from ..exits import fail as _fail
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Calibrate the camera (intrinsics) and the hand-eye from images and robot poses (docs/calibration.md).")
-_err = Console(stderr=True, soft_wrap=True)
 
 CAMERA_FILE_SUFFIXES = (".toml", ".yaml", ".yml", ".xml")  # calib.files.write_camera
 _PATTERN = typer.Option("chessboard", "--pattern", help="chessboard | circles (symmetric grid) | charuco")
@@ -25,11 +27,6 @@ _ROWS = typer.Option(6, "--rows", help="the same per column")
 _SQUARE = typer.Option(30.0, "--square-mm", help="square side (chessboard, charuco) or circle spacing (mm)")
 _MARKER = typer.Option(None, "--marker-mm", help="charuco: marker side (mm; default 0.7 of the square)")
 _DICT = typer.Option("DICT_5X5_100", "--dictionary", help="charuco: the cv2.aruco dictionary")
-
-
-def _fail(msg: str, code: int = 2):
-    _err.print(f"[bold red]error:[/] {escape(msg)}")
-    raise typer.Exit(code=code)
 
 
 def _pattern(kind, cols, rows, square_mm, marker_mm, dictionary):
@@ -49,7 +46,7 @@ def _images(paths: list[Path]) -> list[Path]:
 
 def _warn(warnings: list[str]) -> None:
     for w in warnings:
-        _err.print(f"[yellow]warning:[/] {escape(w)}")
+        err.print(f"[yellow]warning:[/] {escape(w)}")
 
 
 @app.command("camera")
@@ -101,7 +98,7 @@ def hand_eye_cmd(
     poses: Path = typer.Option(..., "--poses", help="flange poses in the robot base frame, CSV (docs/calibration.md)"),
     images: Path | None = typer.Option(None, "--images", help="folder of the pattern views taken at those poses"),
     pattern_poses: Path | None = typer.Option(None, "--pattern-poses", help="instead of --images: pattern poses in the camera frame, CSV"),
-    camera: Path | None = typer.Option(None, "--camera", help="camera TOML (default: calibrate it from the same views)"),
+    camera: Path | None = typer.Option(None, "--camera", help="camera file (TOML, OpenCV FileStorage, ROS camera_info; default: calibrate it from the same views)"),
     pattern: str = _PATTERN, cols: int = _COLS, rows: int = _ROWS, square_mm: float = _SQUARE,
     marker_mm: float | None = _MARKER, dictionary: str = _DICT,
     method: str = typer.Option("auto", "--method", help="auto (the recommended one) | tsai | park | horaud | andreff | daniilidis: the solution written"),
@@ -126,12 +123,7 @@ def hand_eye_cmd(
     intr, left_out = None, []
     try:
         if images is not None:
-            from ..vision import Camera
-
-            try:
-                cam = Camera.from_toml(camera) if camera is not None else None
-            except (ValueError, OSError) as e:
-                _fail(f"camera file {camera}: {e}")
+            cam = read_camera(camera) if camera is not None else None
             res, intr, left_out = hand_eye_from_images(poses, images, _pattern(pattern, cols, rows, square_mm, marker_mm, dictionary), cam)
         else:
             res = hand_eye_from_pose_files(poses, pattern_poses)
@@ -145,7 +137,7 @@ def hand_eye_cmd(
     if camera_out is not None and intr is not None:
         write_camera(intr.camera, camera_out, f"sensiservo calibrate hand-eye: {len(intr.used)} views, RMS {intr.rms_px:.4f} px")
     for name, why in left_out:
-        _err.print(f"[yellow]left out:[/] {escape(name)}: {escape(why)}")
+        err.print(f"[yellow]left out:[/] {escape(name)}: {escape(why)}")
     _warn((intr.warnings if intr else []) + res.warnings)
     if as_json:
         doc = {**res.to_json(), "written": chosen.method, "left_out": [{"image": n, "reason": r} for n, r in left_out]}
@@ -184,7 +176,7 @@ def simulate_cmd(
 
     try:
         sc = load_scenario(scenario)
-        with _err.status("simulating views, calibrating, servoing"):
+        with err.status("simulating views, calibrating, servoing"):
             rep = run_simulation(out, sc, views, seed, features_only=not images)
     except (CalibrationError, ValueError) as e:
         _fail(str(e))

@@ -8,23 +8,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.markup import escape
 
 from .. import __version__
 from ..calib.commands import app as calibrate_app
+from ..exits import err, read_camera  # noqa: F401  (the command modules take them from here)
+from ..exits import fail as _fail  # noqa: F401
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Image-based visual servoing (Xu et al. 2017) and baselines.")
-err = Console(stderr=True, soft_wrap=True)  # error messages must stay greppable, not wrapped
 app.add_typer(calibrate_app, name="calibrate")
 
 MOVERS = ("arm", "ideal")
-
-
-def _fail(msg: str, code: int = 2):
-    # escaped: a message quoting a TOML section ("[target]") must not be read as rich markup
-    err.print(f"[bold red]error:[/] {escape(msg)}")
-    raise typer.Exit(code=code)
 
 
 CAMERA_HELP = "camera file: TOML (width_px, height_px, fx, fy, cx, cy, distortion), OpenCV FileStorage .yaml/.xml or ROS camera_info .yaml; default: the built-in camera"
@@ -33,14 +26,8 @@ CAMERA_HELP = "camera file: TOML (width_px, height_px, fx, fy, cx, cy, distortio
 def _load_camera(path: Path | None):
     """The camera of ``--camera`` (None: ``Camera.Example()``); a bad file exits 2 naming the key."""
     from ..vision import Camera
-    from ..vision.camera_files import CameraFileError
 
-    if path is None:
-        return Camera.Example()
-    try:
-        return Camera.load(path)
-    except CameraFileError as e:
-        _fail(f"--camera: {e}")
+    return Camera.Example() if path is None else read_camera(path)
 
 
 # the commands register themselves on ``app`` when imported

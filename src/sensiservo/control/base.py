@@ -254,6 +254,19 @@ class ServoLaw(ABC):
     def reset(self) -> None:
         """Forget any state carried between steps (call at the start of a new servo run)."""
 
+    def _params_key(self) -> tuple:
+        """The settings a law's kernel parameters are built from (laws with a kernel)."""
+        raise NotImplementedError
+
+    def _params(self):
+        """``kernel_params()``, rebuilt only when :meth:`_params_key` changed (building it is
+        most of a compiled step's fixed cost)."""
+        key = self._params_key()
+        cached = self.__dict__.get("_params_cache")
+        if cached is None or cached[0] != key:
+            cached = self._params_cache = (key, self.kernel_params())
+        return cached[1]
+
     def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
         """The compiled step, or None to take the reference path (no kernel, or a case the
         kernel hands over: ill-conditioned matrices, bad input that must raise)."""

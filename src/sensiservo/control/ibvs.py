@@ -59,14 +59,9 @@ class ClassicalIBVS(ServoLaw):
         per_axis = lim is not None and lim.rule == "per_axis"
         return (self.gains, np.inf if lim is None else lim.max_translation_m, np.inf if lim is None else lim.max_rotation_rad, per_axis, self.thresholds.point, kernels.MAX_COND)
 
-    def _params(self) -> tuple:
-        """:meth:`kernel_params`, rebuilt only when a setting changed (limits and thresholds
-        are frozen dataclasses; ``gains`` is compared by value, it is an array one may edit)."""
-        key = (self.limits, self.thresholds, self.gains.tobytes())
-        cached = self.__dict__.get("_params_cache")
-        if cached is None or cached[0] != key:
-            cached = self._params_cache = (key, self.kernel_params())
-        return cached[1]
+    def _params_key(self) -> tuple:
+        # limits and thresholds are frozen dataclasses; gains is an array one may edit: by value
+        return (self.limits, self.thresholds, self.gains.tobytes())
 
     def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
         n = current.n_points

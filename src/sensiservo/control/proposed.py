@@ -288,15 +288,9 @@ class PartiallyDecoupledIBVS(ServoLaw):
             PartiallyDecoupledIBVS._areas_cache[areas] = a
         return a
 
-    def _params(self) -> np.ndarray:
-        """:meth:`kernel_params`, rebuilt only when a setting changed (building the vector is
-        most of a compiled step's fixed cost). Thresholds and limits are frozen dataclasses,
-        so the tuple of settings tells every change."""
-        key = (self.gain_rotation, self.gain_translation, self.monitor_limit, self.area_rotation_sign, self.thresholds, self.limits, self.line_angles, self.derotate)
-        cached = self.__dict__.get("_params_cache")
-        if cached is None or cached[0] != key:
-            cached = self._params_cache = (key, self.kernel_params())
-        return cached[1]
+    def _params_key(self) -> tuple:
+        # thresholds and limits are frozen dataclasses: the tuple of settings tells every change
+        return (self.gain_rotation, self.gain_translation, self.monitor_limit, self.area_rotation_sign, self.thresholds, self.limits, self.line_angles, self.derotate)
 
     def _fast_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult | None:
         n, m, areas = current.n_points, current.n_lines, current.areas
@@ -311,13 +305,10 @@ class PartiallyDecoupledIBVS(ServoLaw):
             or (self.line_angles == "directed" and (current.directions is None or desired.directions is None))
         ):
             return None  # the reference path computes it, or raises the explicit error
-        cached = self.__dict__.get("_desired_areas")
-        if cached is None or cached[0] is not desired:  # a FeatureSet is immutable: its areas are too
-            cached = self._desired_areas = (desired, desired.area_values())
         out = np.empty(kernels.PROPOSED.size)
         sw = np.empty(len(areas))
         kernels.proposed_step(
-            current.points, current.oriented_lines, desired.points, desired.oriented_lines, desired.oriented_line_cs, cached[1],
+            current.points, current.oriented_lines, desired.points, desired.oriented_lines, desired.oriented_line_cs, desired.area_values(),
             depth.points, depth.lines_z0, self.areas_array(areas), self._params(), out, sw,
         )
         if out[_STATUS] != kernels.STATUS_OK:

@@ -27,7 +27,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .geometry import area_distances, directed_line_difference, directed_lines, line_difference, polygon_line_directions, polygon_lines
+from .geometry import area_distances, directed_line_difference, directed_lines, line_angle_cs, line_difference, polygon_line_directions, polygon_lines
 
 __all__ = ["FeatureSet", "FeatureError", "RECTANGLE_AREAS"]
 
@@ -122,8 +122,7 @@ class FeatureSet:
     def oriented_line_cs(self) -> np.ndarray:
         """``(m, 2)`` cosines and sines of the oriented lines' angles (computed once per set:
         the compiled law reads the desired set's every step)."""
-        t = self.oriented_lines[:, 1]
-        out = np.column_stack([np.cos(t), np.sin(t)])
+        out = line_angle_cs(self.oriented_lines)
         out.flags.writeable = False
         return out
 
@@ -140,10 +139,17 @@ class FeatureSet:
         """
         return self._distances
 
-    def area_values(self) -> np.ndarray:
-        """Area sizes ``S = d1 d2`` (eq. 17), ``(k,)``."""
+    @cached_property
+    def _area_values(self) -> np.ndarray:
         d1, d2 = self.distances()
-        return d1 * d2
+        out = d1 * d2
+        out.flags.writeable = False
+        return out
+
+    def area_values(self) -> np.ndarray:
+        """Area sizes ``S = d1 d2`` (eq. 17), ``(k,)``; computed once per (immutable) set: the
+        law reads the desired set's every step."""
+        return self._area_values
 
     def check_matches(self, other: "FeatureSet") -> None:
         """Raise ``ValueError`` unless ``other`` has the same feature structure."""

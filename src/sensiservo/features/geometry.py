@@ -30,6 +30,7 @@ __all__ = [
     "directed_lines",
     "directed_line_difference",
     "circular_mean",
+    "line_angle_cs",
     "area_distances",
 ]
 
@@ -184,6 +185,13 @@ def polygon_line_directions(corners: ArrayLike, lines: ArrayLike) -> np.ndarray:
     # n_rho . n_d with n_d = (d_y, -d_x): the two normals are parallel, so this is +-|d|
     dot = np.cos(l[..., 1]) * d[..., 1] - np.sin(l[..., 1]) * d[..., 0]
     return np.where(dot >= 0, 1.0, -1.0)
+
+
+def line_angle_cs(lines: ArrayLike) -> np.ndarray:
+    """``(..., m, 2)``: ``cos(theta), sin(theta)`` of lines ``(..., m, 2)`` (what the compiled law
+    reads of the desired lines, computed once per desired view rather than every step)."""
+    t = np.asarray(lines, dtype=float)[..., 1]
+    return np.stack([np.cos(t), np.sin(t)], axis=-1)
 
 
 def circular_mean(angles: ArrayLike, axis: int = -1) -> np.ndarray:

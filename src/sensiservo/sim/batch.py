@@ -32,7 +32,7 @@ from spatialmath import SE3
 from ..control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, ServoLaw, TriangulationDepthEstimator, kernels
 from ..control.depth import DepthReport
 from ..features import FeatureSet
-from ..features.geometry import area_distances, directed_lines, polygon_line_directions, polygon_lines
+from ..features.geometry import area_distances, directed_lines, line_angle_cs, polygon_line_directions, polygon_lines
 from ..vision import Camera
 from . import stops
 from .gate import predict_points, rejected
@@ -282,7 +282,7 @@ def run_batch(
     # each scene's desired view in the oriented form the law uses, computed once for the run
     Dd = polygon_line_directions(Pd, Ld)  # lines run corner j -> j+1
     Ldo = directed_lines(Ld, Dd)
-    Ldcs = np.stack([np.cos(Ldo[..., 1]), np.sin(Ldo[..., 1])], axis=-1)  # FeatureSet.oriented_line_cs
+    Ldcs = line_angle_cs(Ldo)  # FeatureSet.oriented_line_cs of each scene
     d1, d2 = area_distances(Pd, Ldo, areas)
     Sd = d1 * d2  # FeatureSet.area_values of each scene's desired view
     desired = (Pd, Ld, Dd, Ldo, Ldcs, Sd)
