@@ -24,7 +24,7 @@ import numpy as np
 
 from .camera import Camera
 from .gray import noise_sigma
-from .quad import clockwise, is_convex_cw, poly_area
+from .quad import clockwise, convex_cw, is_convex_cw, poly_areas
 
 __all__ = ["DetectParams", "Candidate", "CutRegion", "Detection", "detect"]
 
@@ -45,6 +45,10 @@ class DetectParams:
     max_line_groups: int = 32
     min_side_coverage: float = 0.3  # least share of every side of a Hough quadrilateral its segments cover
     group_angle_deg: float = 2.0
+    # 4 lines pair into 2 "opposite" pairs: each pair at most this far from parallel (a
+    # rectangle tilted by 60 deg has opposite sides up to ~60 deg apart in the image)...
+    max_opposite_angle_deg: float = 60.0
+    min_adjacent_angle_deg: float = 30.0  # ... and every line this far from those of the other pair
     group_dist_px: float = 3.0
     # candidates
     min_area_frac: float = 0.003  # of the image area
@@ -95,38 +99,44 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
 
     min_area = p.min_area_frac * w * h
     groups = _group_segments(segs, camera, p)
-    hough = _hough_candidates(groups, camera, p, min_area)
-    contour, cut = _contour_candidates(blurred, p, min_area)
-    cands = _dedupe(hough + contour)
     step = max(p.evidence_step_px * 2, noise * 4)
-    for c in cands:
-        c.evidence = _evidence(blurred, c.corners_px, p.evidence_step_px, step)
+    hough = _hough_candidates(groups, camera, p, min_area, blurred, step)
+    contour, cut = _contour_candidates(blurred, p, min_area)
+    ev = _evidence(blurred, np.array([c.corners_px for c in contour]), p.evidence_step_px, step)
+    for c, e in zip(contour, ev):
+        c.evidence = float(e)
+    cands = _dedupe(hough + contour)
     cands.sort(key=lambda c: -c.evidence)  # stable: Hough first among equals
     diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs))
     diag.update(n_line_groups=len(groups), n_candidates=len(cands), n_partial_regions=len(cut))
     return Detection(cands, cut, diag)
 
 
-def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24) -> float:
+def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24) -> np.ndarray:
     """Least share, over the 4 sides, of ``n`` points along the side (its ends left out) where
     the grey level ``d_px`` outside exceeds that ``d_px`` inside by ``min_step``: the local
     contrast along each whole side, whatever lies beyond it (a thin light margin, then
-    clutter). A cheap ranking of the candidates before the sub-pixel refinement."""
-    c = np.asarray(corners_px, dtype=np.float32)
-    centre = c.mean(axis=0)
+    clutter). A cheap ranking of the candidates before the sub-pixel refinement; for
+    quadrilaterals ``(Q, 4, 2)`` (clockwise), one value each, from one ``cv2.remap`` call."""
+    c = np.asarray(corners_px, dtype=np.float32).reshape(-1, 4, 2)
+    if len(c) == 0:
+        return np.zeros(0)
+    a, b = c, np.roll(c, -1, axis=1)
+    t = b - a
+    t /= np.maximum(np.linalg.norm(t, axis=-1, keepdims=True), 1e-6)
+    out = np.stack([t[..., 1], -t[..., 0]], axis=-1)  # outward for a clockwise quad (y down)
     s = np.linspace(0.1, 0.9, n, dtype=np.float32)[:, None]
-    worst = 1.0
-    for j in range(4):
-        a, b = c[j], c[(j + 1) % 4]
-        t = (b - a) / max(float(np.linalg.norm(b - a)), 1e-6)
-        nrm = np.array([t[1], -t[0]], np.float32)
-        if nrm @ (centre - a) > 0:
-            nrm = -nrm
-        pts = a + s * (b - a)
-        xy = np.concatenate([pts + d_px * nrm, pts - d_px * nrm]).reshape(1, -1, 2)
-        v = cv2.remap(img, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float32).ravel()
-        worst = min(worst, float(np.mean(v[:n] - v[n:] >= min_step)))
-    return worst
+    pts = a[:, :, None, :] + s * (b - a)[:, :, None, :]  # (Q, 4, n, 2)
+    xy = np.stack([pts + d_px * out[:, :, None, :], pts - d_px * out[:, :, None, :]])  # outside, inside
+    flat = xy.reshape(1, -1, 2)
+    # cv2.remap takes at most 32767 columns: rows of that length
+    m = flat.shape[1]
+    cols = 16384
+    pad = (-m) % cols
+    grid = np.concatenate([flat, np.zeros((1, pad, 2), np.float32)], axis=1).reshape(-1, cols, 2)
+    v = cv2.remap(img, grid[..., 0], grid[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    v = v.reshape(-1)[:m].astype(np.float32).reshape(2, len(c), 4, n)
+    return np.min(np.mean(v[0] - v[1] >= min_step, axis=-1), axis=-1).astype(float)
 
 
 def _dedupe(cands: list[Candidate], tol_px: float = 4.0) -> list[Candidate]:
@@ -200,7 +210,9 @@ def _group_segments(segs: np.ndarray, camera: Camera, p: DetectParams) -> list[_
     return groups[: p.max_line_groups]
 
 
-def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min_area: float) -> list[Candidate]:
+def _hough_candidates(
+    groups: list[_Group], camera: Camera, p: DetectParams, min_area: float, blurred: np.ndarray, evidence_min_step: float
+) -> list[Candidate]:
     """Quadrilaterals from 4 line groups (2 pairs of 'opposite' lines), scored by segment coverage."""
     K = len(groups)
     if K < 4:
@@ -241,10 +253,10 @@ def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min
     combos = np.array(list(itertools.combinations(range(K), 4)))
     quads = np.concatenate([combos[:, [0, 1, 2, 3]], combos[:, [0, 2, 1, 3]], combos[:, [0, 3, 1, 2]]])
     a1, a2, b1, b2 = quads.T
-    ok = (ang[a1, a2] < 45) & (ang[b1, b2] < 45)
+    ok = (ang[a1, a2] < p.max_opposite_angle_deg) & (ang[b1, b2] < p.max_opposite_angle_deg)
     for u in (a1, a2):
         for v in (b1, b2):
-            ok &= ang[u, v] > 30
+            ok &= ang[u, v] > p.min_adjacent_angle_deg
     quads = quads[ok]
     if len(quads) == 0:
         return []
@@ -260,22 +272,23 @@ def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min
         L = np.abs(T[g, h1] - T[g, h2])
         cover[:, k] = np.abs(cov_at[g, h1] - cov_at[g, h2]) / np.maximum(L, 1e-12)
     keep = np.min(cover, axis=1) >= p.min_side_coverage
+    keep &= np.all(np.abs(P) <= 1.5, axis=(1, 2))  # far outside any sane field of view
     P, cover = P[keep], cover[keep]
-    out: list[Candidate] = []
-    for k in np.argsort(-np.min(cover, axis=1))[: 4 * p.max_candidates]:
-        xy = P[k]
-        if np.any(np.abs(xy) > 1.5):  # far outside any sane field of view
-            continue
-        uv = clockwise(camera.project(xy))
-        area = poly_area(uv)
-        if not (min_area <= area <= p.max_area_frac * camera.width * camera.height):
-            continue
-        if np.min(np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1)) < p.min_side_px:
-            continue
-        if not is_convex_cw(uv, p.min_corner_angle_deg):
-            continue
-        out.append(Candidate(uv, "hough", float(np.min(cover[k]))))
-    return out
+    if len(P) == 0:
+        return []
+    uv = camera.project(P.reshape(-1, 2)).reshape(-1, 4, 2)
+    area = poly_areas(uv)
+    uv = np.where((area < 0)[:, None, None], uv[:, ::-1], uv)  # clockwise
+    area = np.abs(area)
+    sides = np.linalg.norm(np.roll(uv, -1, axis=1) - uv, axis=2)
+    ok = (area >= min_area) & (area <= p.max_area_frac * camera.width * camera.height)
+    ok &= np.min(sides, axis=1) >= p.min_side_px
+    ok &= convex_cw(uv, p.min_corner_angle_deg)
+    uv, cover = uv[ok], np.min(cover[ok], axis=1)
+    # the likeliest first: edge evidence along every whole side, then segment coverage
+    ev = _evidence(blurred, uv, p.evidence_step_px, evidence_min_step)
+    order = np.lexsort((-cover, -ev))[: 4 * p.max_candidates]
+    return [Candidate(uv[k].copy(), "hough", float(cover[k]), float(ev[k])) for k in order]
 
 
 # ---------------------------------------------------------------------------------------------

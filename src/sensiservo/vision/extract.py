@@ -54,7 +54,7 @@ __all__ = [
 _STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams}
 # the extractor's edges are tested by their local contrast (a side of a real target is often
 # bordered by a thin light margin and then dark clutter: ``RefineParams.local_contrast_px``)
-_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0)}
+_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.5, max_rms_px=1.5)}
 
 
 @dataclass(frozen=True, init=False)
@@ -162,7 +162,7 @@ def extract(
             rejected.append(r.why)
     diag["n_verified"] = len(verified)
 
-    order = rank([r.corners_xy for _, r in verified], camera, previous, ip, [float(np.min(r.support)) for _, r in verified])
+    order = rank([r.corners_xy for _, r in verified], camera, previous, ip, [r.edge_weight() for _, r in verified])
     if previous is not None and verified and not order:
         if cut or cut_quads:
             return _fail("partly_out_of_view: no candidate near the previous features, a dark region touches the border", diag, t_start)

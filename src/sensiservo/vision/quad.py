@@ -13,28 +13,37 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["poly_area", "is_convex_cw", "clockwise", "aspect"]
+__all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "aspect"]
 
 
 def poly_area(c: np.ndarray) -> float:
     """Signed area (positive = clockwise in the image, y down)."""
-    x, y = c[:, 0], c[:, 1]
-    return float(0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return float(poly_areas(c))
+
+
+def poly_areas(c: np.ndarray) -> np.ndarray:
+    """Signed areas of quadrilaterals ``(..., 4, 2)`` (positive = clockwise in the image)."""
+    x, y = c[..., 0], c[..., 1]
+    return 0.5 * np.sum(x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y, axis=-1)
 
 
 def is_convex_cw(c: np.ndarray, min_angle_deg: float) -> bool:
     """Convex, clockwise, and every interior angle within ``[min_angle_deg, 180 - min_angle_deg]``."""
-    e = np.roll(c, -1, axis=0) - c
-    cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
-    if not np.all(cross > 0):
-        return False
-    n = np.linalg.norm(e, axis=1)
-    if np.any(n <= 0):
-        return False
+    return bool(convex_cw(c, min_angle_deg))
+
+
+def convex_cw(c: np.ndarray, min_angle_deg: float) -> np.ndarray:
+    """:func:`is_convex_cw` of quadrilaterals ``(..., 4, 2)``, as a boolean array."""
+    e = np.roll(c, -1, axis=-2) - c
+    e1 = np.roll(e, -1, axis=-2)
+    cross = e[..., 0] * e1[..., 1] - e[..., 1] * e1[..., 0]
+    n = np.linalg.norm(e, axis=-1)
+    ok = np.all(cross > 0, axis=-1) & np.all(n > 0, axis=-1)
     # interior angle at vertex i+1 between -e_i and e_{i+1}
-    cosang = np.sum(-e * np.roll(e, -1, axis=0), axis=1) / (n * np.roll(n, -1))
-    ang = np.degrees(np.arccos(np.clip(cosang, -1, 1)))
-    return bool(np.all(ang >= min_angle_deg) and np.all(ang <= 180 - min_angle_deg))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosang = np.sum(-e * e1, axis=-1) / (n * np.roll(n, -1, axis=-1))
+    ang = np.degrees(np.arccos(np.clip(np.nan_to_num(cosang, nan=1.0), -1, 1)))
+    return ok & np.all((ang >= min_angle_deg) & (ang <= 180 - min_angle_deg), axis=-1)
 
 
 def clockwise(c: np.ndarray) -> np.ndarray:

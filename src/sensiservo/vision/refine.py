@@ -30,7 +30,8 @@ class RefineParams:
     centroid_halfwidth_px: float = 4.0  # window of the derivative centroid around its peak
     corner_margin_px: float = 12.0  # no profiles this close to a corner (the other edge)...
     corner_margin_frac: float = 0.05  # ... or this fraction of the side, whichever is larger
-    sample_step_px: float = 1.0  # profile spacing along a side
+    sample_step_px: float = 1.0  # profile spacing along a side...
+    min_profiles: int = 24  # ... or less, down to 1 px, so that a side has this many
     refine_iterations: int = 2  # passes, each resampling around the new lines
     min_side_px: float = 25.0
     min_corner_angle_deg: float = 25.0
@@ -43,8 +44,24 @@ class RefineParams:
     # outside the edge minus the mean within L px inside, so that a side bordered by a thin
     # light margin and then dark clutter (a box's edge on a dark ground) still shows its edge.
     local_contrast_px: float | None = None
+    # Which step on a profile is the edge. "rising": the strongest dark-to-bright step (the
+    # target dark inside, bright outside). "either": that, or where a profile has none, its
+    # strongest bright-to-dark step, so that a side whose outside changes along it (a box's
+    # edge against a street scene: brighter here, darker there) keeps its edge points.
+    edge_model: str = "rising"
+    # with edge_model "either": least share of the supported profiles, over all 4 sides, whose
+    # step rises outward (the quadrilateral is darker inside than around it)
+    min_dark_share: float = 0.0
+    # None, or the largest share of a side's profiles that may show a dark-to-bright step
+    # (outward) at one depth 4-40 px inside it: a quadrilateral whose side is the far edge of a
+    # light strip (a box's margin around the target) shows the target's own edge there
+    max_strip_share: float | None = None
 
     def __post_init__(self) -> None:
+        if self.edge_model not in ("rising", "either"):
+            raise ValueError(f"RefineParams.edge_model must be 'rising' or 'either', not {self.edge_model!r}")
+        if not (0 <= self.min_dark_share <= 1):
+            raise ValueError("RefineParams.min_dark_share must lie in [0, 1]")
         if self.centroid_halfwidth_px <= 0 or self.profile_halfwidth_px < self.centroid_halfwidth_px + 1:
             raise ValueError("RefineParams: need 0 < centroid_halfwidth_px <= profile_halfwidth_px - 1")
         if not (0 < self.min_support <= 1):
@@ -71,6 +88,17 @@ class Refined:
     n_points: np.ndarray | None = None
     inside_gray: float = np.nan  # median grey level just inside / outside the edges
     outside_gray: float = np.nan
+    dark_share: np.ndarray | None = None  # (4,) per edge, share of the supported profiles whose step rises outward
+
+    def edge_weight(self, falling: float = 0.5) -> float:
+        """The least, over the 4 edges, of the edge support with the points where the edge
+        falls outward (the outside darker: ``RefineParams.edge_model`` "either") counted
+        ``falling`` times: a quadrilateral whose side is a bright strip's far edge ranks below
+        the dark one inside it."""
+        if self.support is None:
+            return 0.0
+        rise = np.ones(4) if self.dark_share is None else self.dark_share
+        return float(np.min(self.support * (rise + falling * (1 - rise))))
 
 
 def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: RefineParams, ransac: bool = True) -> Refined:
@@ -97,6 +125,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     rms = np.zeros(4)
     npts = np.zeros(4, dtype=int)
     lv_in, lv_out = np.zeros(4), np.zeros(4)
+    rising = np.zeros(4)
     for it in range(p.refine_iterations):
         corners = intersections(normals, offsets)
         if corners is None:
@@ -111,16 +140,18 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             if L < p.min_side_px:
                 return Refined(False, "side too short")
             m = max(p.corner_margin_px, p.corner_margin_frac * L)
-            ns = int((L - 2 * m) / p.sample_step_px)
+            # a coarse step still leaves ``min_profiles`` on a short side (or all there are at 1 px)
+            step = max(min(p.sample_step_px, (L - 2 * m) / p.min_profiles), min(1.0, p.sample_step_px))
+            ns = int((L - 2 * m) / step)
             if ns < 8:
                 return Refined(False, "side too short")
-            s = (m + p.sample_step_px * (np.arange(ns) + 0.5)) / L
+            s = (m + step * (np.arange(ns) + 0.5)) / L
             s = s[s < 1 - m / L]
             pts = a + s[:, None] * (b - a)
             both = camera.project(np.concatenate([pts, pts + normals[j] * (1.0 / f)]))  # one OpenCV call
             uv, nv = both[: len(pts)], both[len(pts) :] - both[: len(pts)]
             nv /= np.linalg.norm(nv, axis=1, keepdims=True)
-            e, con, valid, lvl = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px)
+            e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px, p.edge_model)
             good = valid & (np.abs(e) <= W - R)
             if good.sum() < max(8, 0.3 * len(s)):
                 return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
@@ -135,12 +166,13 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             lv_in[j], lv_out[j] = _median(lvl[0][good]), _median(lvl[1][good])
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
             npts[j] = int(inl.sum())
+            rising[j] = float(np.mean(sgn[good] > 0))
         normals, offsets = new_n, new_c
     corners = intersections(normals, offsets)
     if corners is None:
         return Refined(False, "parallel edges")
     uv_c = camera.project(corners)
-    r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)))
+    r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)), rising)
     if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
         r.ok, r.why = False, "not a convex quadrilateral"
     elif np.any(support < p.min_support):
@@ -149,7 +181,52 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
         r.ok, r.why = False, f"edge contrast {np.round(contrast, 1).tolist()} < {p.min_contrast_gray}"
     elif np.any(rms > p.max_rms_px):
         r.ok, r.why = False, f"edge residual rms {np.round(rms, 2).tolist()} px > {p.max_rms_px}"
+    elif p.max_strip_share is not None and (strip := _inner_step(gray_f, uv_c, p))[1] > p.max_strip_share:
+        r.ok, r.why = False, f"edge {strip[0]} is the far side of a light strip ({strip[1]:.0%} of it shows an edge {strip[2]:.0f} px inside)"
+    elif np.any(rising < p.min_dark_share):
+        r.ok, r.why = False, f"edge not darker inside: share of edge points rising outward {np.round(rising, 2).tolist()} < {p.min_dark_share}"
     return r
+
+
+def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, n: int = 24) -> tuple[int, float, float]:
+    """``(side, share, depth_px)``: the side of the quadrilateral ``uv_c`` (px, clockwise)
+    with the most profiles, of ``n`` along it, that show a dark-to-bright step (outward) from 4 px
+    inside it to 45 % of the quadrilateral's inner extent, on one straight line (within
+    +/- 2 px of a line fitted to them): the inner edge of a light strip, when the side is the strip's
+    far edge. A lit interior (a gradient) or marks inside the target (at scattered depths, on
+    a few profiles) show none."""
+    c = np.asarray(uv_c, dtype=np.float64)
+    s = np.linspace(0.1, 0.9, n)[:, None]
+    R = p.centroid_halfwidth_px
+    best = (0, 0.0, 0.0)
+    for j in range(4):
+        a, b = c[j], c[(j + 1) % 4]
+        t = (b - a) / np.linalg.norm(b - a)
+        nin = np.array([-t[1], t[0]])  # inward for a clockwise quad (y down)
+        extent = float(np.max((c - a) @ nin))
+        lo, hi = 4.0, 0.45 * extent
+        if hi <= lo + 2:
+            continue
+        mid = 0.5 * (lo + hi)
+        pts = a + s * (b - a)
+        e, _, valid, _, _ = _edge_offsets(gray_f, pts + mid * nin, -np.tile(nin, (n, 1)), 0.5 * (hi - lo) + R, R, p.min_contrast_gray, p.local_contrast_px)
+        ok = valid & (np.abs(e) <= 0.5 * (hi - lo))
+        if ok.sum() < 0.3 * n:
+            continue
+        # the strip's inner edge is a straight line, not parallel under perspective: depth
+        # linear along the side, fitted to the points near the median depth (marks are
+        # outliers), then again to those near that fit
+        x, y = s[ok, 0], e[ok]
+        fit = np.array([0.0, float(np.median(y))])
+        for tol in (6.0, 2.0):
+            near = np.abs(np.polyval(fit, x) - y) <= tol
+            if near.sum() < 2:
+                break
+            fit = np.polyfit(x[near], y[near], 1)
+        share = float(np.mean(ok & (np.abs(np.polyval(fit, s[:, 0]) - e) <= 2.0)))
+        if share > best[1]:
+            best = (j, share, mid - float(np.polyval(fit, 0.5)))
+    return best
 
 
 def intersections(normals: np.ndarray, offsets: np.ndarray) -> np.ndarray | None:
@@ -182,10 +259,11 @@ def _median(a: np.ndarray) -> float:
     return float(p[k]) if n % 2 else float(0.5 * (p[k - 1] + np.min(p[k:])))
 
 
-def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None):
+def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None, model="rising"):
     """Sub-pixel edge position along each normal profile (px from ``uv``, positive outward),
-    the profile's contrast (``RefineParams.local_contrast_px``), whether it shows the edge, and
-    the mean grey levels inside / outside."""
+    the profile's contrast (``RefineParams.local_contrast_px``), whether it shows the edge, the
+    mean grey levels inside / outside, and the sign of the step taken (+1 rising outward, -1
+    falling; ``RefineParams.edge_model``)."""
     dt = 0.5
     t = np.arange(-W, W + dt / 2, dt, dtype=np.float32)
     uv32, nv32 = uv.astype(np.float32), nv.astype(np.float32)
@@ -195,8 +273,27 @@ def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None):
     inside = (X.min(axis=1) >= 0) & (Y.min(axis=1) >= 0) & (X.max(axis=1) <= w - 1) & (Y.max(axis=1) <= h - 1)
     # float32 throughout: grey levels need no more, and it halves the memory traffic
     prof = cv2.remap(gray_f, X, Y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    d = np.diff(prof, axis=1) / np.float32(dt)  # derivative at the mid points
     tm = (0.5 * (t[1:] + t[:-1])).astype(np.float32)
+    e, con, valid, lo, hi = _rising_step(prof, tm, dt, R, min_contrast, local_px)
+    valid &= inside
+    sgn = np.ones(len(prof), np.float32)
+    if model == "either":
+        # where no dark-to-bright step shows, the strongest bright-to-dark one is the edge
+        # (the outside is darker there); a rising step is preferred, so a thin light margin's
+        # far side (falling, further out) is never taken where the target's own step shows
+        e2, con2, valid2, lo2, hi2 = _rising_step(-prof, tm, dt, R, min_contrast, local_px)
+        use = ~valid & valid2 & inside
+        e, con, valid = np.where(use, e2, e), np.where(use, con2, con), valid | use
+        lo, hi = np.where(use, -lo2, lo), np.where(use, -hi2, hi)
+        sgn[use] = -1.0
+    return e, con, valid, (lo, hi), sgn
+
+
+def _rising_step(prof, tm, dt, R, min_contrast, local_px):
+    """The strongest dark-to-bright step of each profile: its sub-pixel position (centroid of
+    the derivative within +/- ``R`` of its peak), contrast, whether it is an edge, and the mean
+    levels before / after it."""
+    d = np.diff(prof, axis=1) / np.float32(dt)  # derivative at the mid points
     k = np.argmax(d, axis=1)
     e = tm[k]
     dmax = d[np.arange(len(d)), k]
@@ -221,8 +318,8 @@ def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None):
         hi_lvl = np.where(near_out.any(axis=1), np.max(np.where(near_out, pm, -np.inf), axis=1), np.nan)
         lo_lvl = np.where(n_in > 0, (pm * near_in).sum(axis=1) / np.maximum(n_in, 1), np.nan)
         con = hi_lvl - lo_lvl
-    valid = inside & (n_lo > 0) & (n_hi > 0) & (con >= min_contrast) & (dmax > 0)
-    return e, np.nan_to_num(con), valid, (np.nan_to_num(mean_lo), np.nan_to_num(mean_hi))
+    valid = (n_lo > 0) & (n_hi > 0) & (con >= min_contrast) & (dmax > 0)
+    return e, np.nan_to_num(con), valid, np.nan_to_num(mean_lo), np.nan_to_num(mean_hi)
 
 
 def _robust_line(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool):
