@@ -180,26 +180,33 @@ def _pose(rng: np.random.Generator, K: np.ndarray, size: tuple[int, int], corner
     """A random target pose whose image satisfies the size and in-view rules: (the target centre in the camera frame, the angles)."""
     W, Hh = size
     Kinv = np.linalg.inv(K)
+    m = BORDER_MARGIN_PX
+    lo, hi = np.array([-0.5 + m, -0.5 + m]), np.array([W - 0.5 - m, Hh - 0.5 - m])
+
+    def quad(R: np.ndarray, uv: np.ndarray, want: float) -> tuple[np.ndarray, np.ndarray]:
+        ray = Kinv @ np.array([uv[0], uv[1], 1.0])
+        Z = 1.0
+        for _ in range(3):  # the shortest side ~ 1 / Z
+            Z *= _sides(_apply_h(_plane_homography(K, R, ray * Z), corners_m)).min() / want
+        return ray * Z, _apply_h(_plane_homography(K, R, ray * Z), corners_m)
+
     for _ in range(500):
         psi = rng.uniform(0, 2 * math.pi)
         tilt = rng.uniform(0, math.radians(MAX_TILT_DEG))
         axis = rng.uniform(0, 2 * math.pi)
         want = math.exp(rng.uniform(math.log(side_range[0]), math.log(side_range[1])))
-        uv0 = rng.uniform([0, 0], [W - 1, Hh - 1])
         R = _rotation(psi, tilt, axis)
-        ray = Kinv @ np.array([uv0[0], uv0[1], 1.0])
-        Z = 1.0
-        for _ in range(3):  # the shortest side ~ 1 / Z
-            H = _plane_homography(K, R, ray * Z)
-            Z *= _sides(_apply_h(H, corners_m)).min() / want
-        H = _plane_homography(K, R, ray * Z)
-        q = _apply_h(H, corners_m)
+        centre = np.array([(W - 1) / 2, (Hh - 1) / 2])
+        _, q = quad(R, centre, want)
         s = _sides(q)
-        m = BORDER_MARGIN_PX
-        in_view = q.min() >= -0.5 + m and q[:, 0].max() <= W - 0.5 - m and q[:, 1].max() <= Hh - 0.5 - m
-        if in_view and s.min() >= MIN_SIDE_PX and s.max() <= MAX_SIDE_FRAC * W:
-            pose = {"psi_deg": math.degrees(psi), "tilt_deg": math.degrees(tilt), "tilt_axis_deg": math.degrees(axis), "distance_m": float(Z)}
-            return ray * Z, pose
+        if s.max() > MAX_SIDE_FRAC * W or np.any(q.max(axis=0) - q.min(axis=0) > hi - lo):
+            continue
+        for _ in range(10):  # a position within the slack left by the target's extent
+            uv = centre + rng.uniform(lo - q.min(axis=0), hi - q.max(axis=0))
+            t, q2 = quad(R, uv, want)
+            if q2.min() >= lo[0] and np.all(q2.max(axis=0) <= hi) and np.all(q2.min(axis=0) >= lo) and _sides(q2).min() >= MIN_SIDE_PX and _sides(q2).max() <= MAX_SIDE_FRAC * W:
+                pose = {"psi_deg": math.degrees(psi), "tilt_deg": math.degrees(tilt), "tilt_axis_deg": math.degrees(axis), "distance_m": float(t[2])}
+                return t, pose
     raise RuntimeError("composite: no pose satisfies the size and in-view rules (image too small?)")
 
 
@@ -503,7 +510,7 @@ def composite(
             margin_m *= want / max(gap, 1e-3) * 1.02
         p["card_margin_px"] = _gap_px(q, _apply_h(Hpx, corners_m + margin_m * sgn))
         if np.any((np.c_[corners_m + margin_m * sgn, np.ones(4)] @ Hpx.T)[:, 2] <= 0):
-            raise RuntimeError("composite: the card reaches behind the camera")
+            raise ValueError("composite: the card reaches behind the camera (an overridden pose?)")
     card = corners_m + margin_m * sgn
 
     # -- the canvas: photograph, dark regions under the card, card + target, clutter --
