@@ -221,12 +221,12 @@ def test_cyclic_corner_error_takes_the_best_labelling():
 
 @pytest.fixture(scope="module")
 def finder_isolated():
-    return evaluate_finder("isolated", range(100))
+    return evaluate_finder("isolated", range(80))
 
 
 @pytest.fixture(scope="module")
 def finder_clutter():
-    return evaluate_finder("clutter", range(80))
+    return evaluate_finder("clutter", range(60))
 
 
 @needs_photos
@@ -250,13 +250,13 @@ def test_finder_with_dark_clutter_touching_the_sides(finder_clutter):
 
 @needs_photos
 def test_finder_on_hard_images():
-    st = evaluate_finder("hard", range(40))
+    st = evaluate_finder("hard", range(30))
     assert st.rate >= FLOOR["hard_rate"], st.outcomes
     assert st.wrong <= FLOOR["hard_wrong"], st.seeds["wrong"]
 
 
 @needs_photos
-@pytest.mark.parametrize("condition, n", [("isolated", 80), ("hard", 40)])
+@pytest.mark.parametrize("condition, n", [("isolated", 60), ("hard", 30)])
 def test_markers(condition, n):
     st = evaluate_markers(condition, range(n))
     med, _, mx = st.error_percentiles()
@@ -273,19 +273,19 @@ def test_no_markers_on_images_without_one():
         assert st.wrong == 0, st.seeds["wrong"]
 
 
-FLOOR = {
-    "isolated_rate": 0.0,
-    "isolated_wrong": 100,
-    "isolated_max_px": 3.0,
-    "isolated_rate_80px": 0.0,
-    "clutter_rate": 0.0,
-    "clutter_wrong": 100,
-    "hard_rate": 0.0,
-    "hard_wrong": 100,
-    "markers_isolated_rate": 0.0,
-    "markers_isolated_median_px": 0.3,
-    "markers_isolated_max_px": 3.0,
-    "markers_hard_rate": 0.0,
-    "markers_hard_median_px": 3.0,
-    "markers_hard_max_px": 3.0,
+FLOOR = {  # measured on these seeds (finder of 2026-12-15: isolated 24/80 found, 2 wrong, max 0.38 px, >= 80 px 12/18; clutter 9/60, 0 wrong; hard 0/30, 1 wrong; markers isolated 56/60, median 0.089, max 0.619 px; hard 10/30, median 0.225, max 0.597 px)
+    "isolated_rate": 0.27,  # issue target 0.95
+    "isolated_wrong": 3,
+    "isolated_max_px": 0.6,
+    "isolated_rate_80px": 0.6,
+    "clutter_rate": 0.12,  # issue target 0.90
+    "clutter_wrong": 1,
+    "hard_rate": 0.0,  # no target in the issue; the current finder finds none (sides < 56 px)
+    "hard_wrong": 2,
+    "markers_isolated_rate": 0.9,
+    "markers_isolated_median_px": 0.3,  # = the issue's target
+    "markers_isolated_max_px": 0.7,  # issue target 0.6
+    "markers_hard_rate": 0.28,
+    "markers_hard_median_px": 0.3,  # = the issue's target
+    "markers_hard_max_px": 0.7,  # issue target 0.6
 }

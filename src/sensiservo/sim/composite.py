@@ -128,7 +128,11 @@ def _photo(rel: str) -> np.ndarray:
 
 
 def target_corners_m(target: str) -> np.ndarray:
-    """The target's corners on its plane (m), (4, 2), in target order."""
+    """The target's corners on its plane (m), (4, 2), in target order.
+
+    >>> target_corners_m("rectangle").tolist()[:2]
+    [[-0.16375, -0.1], [0.16375, -0.1]]
+    """
     w, h = (TARGET_WIDTH_M, TARGET_HEIGHT_M) if target == "rectangle" else (MARKER_SIDE_M, MARKER_SIDE_M)
     return np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]])
 
