@@ -30,6 +30,7 @@ def _report(st: Stats, examples: int) -> None:
     for outcome, reasons in st.reasons.items():
         for r, k in reasons.most_common(4):
             print(f"{'':28s} {outcome} x{k}: {r}")
+            print(f"{'':32s} seeds {st.reason_seeds[r][:examples]}")
     for outcome in st.not_found():
         print(f"{'':28s} {outcome}: seeds {st.seeds[outcome][:examples]}")
 

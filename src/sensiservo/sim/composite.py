@@ -2,9 +2,8 @@
 crop of a real photograph, with perspective, uneven lighting, blur, noise, gamma and JPEG
 (issue 13; docs/vision.md#synthetic-photographs-simcompositepy).
 
->>> img = composite(3, "isolated")                        # doctest: +SKIP
->>> img.gray.shape, img.corners_px.shape                  # doctest: +SKIP
-((240, 320), (4, 2))
+    img = composite(3, "isolated")        # CompositeImage: gray (240, 320) uint8, corners_px (4, 2), params
+    img = composite(3, "hard", target="marker", family="tag36h11")
 
 **Pixel convention.** The centre of the pixel in row ``i``, column ``j`` is at ``(u, v) = (j,
 i)``; the pixel covers ``[j - 0.5, j + 0.5] x [i - 0.5, i + 0.5]`` (OpenCV's, the project's).
@@ -158,15 +157,20 @@ def _sides(q: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.roll(q, -1, axis=0) - q, axis=1)
 
 
-def _gap_px(inner: np.ndarray, outer: np.ndarray) -> float:
-    """Smallest distance between each side of ``inner`` and the corresponding side of
-    ``outer`` (their lines need not be parallel in the image: the minimum is at an end)."""
-    gaps = []
+def _gaps_px(inner: np.ndarray, outer: np.ndarray) -> np.ndarray:
+    """(4,): the smallest distance between each side of ``inner`` and the corresponding side
+    of ``outer`` (their lines need not be parallel in the image: the minimum is at an end)."""
+    gaps = np.zeros(4)
     for i in range(4):
         a, b = inner[i], inner[(i + 1) % 4]
         n = np.array([-(b - a)[1], (b - a)[0]]) / np.linalg.norm(b - a)
-        gaps += [abs(float(n @ (outer[i] - a))), abs(float(n @ (outer[(i + 1) % 4] - a)))]
-    return min(gaps)
+        gaps[i] = min(abs(float(n @ (outer[i] - a))), abs(float(n @ (outer[(i + 1) % 4] - a))))
+    return gaps
+
+
+def _card(corners_m: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """The card's corners for margins ``m`` = (beyond AB, BC, CD, DA) on the plane (m)."""
+    return corners_m + np.array([[-m[3], -m[0]], [m[1], -m[0]], [m[1], m[2]], [-m[3], m[2]]])
 
 
 def _rotation(psi: float, tilt: float, axis: float) -> np.ndarray:
@@ -301,9 +305,10 @@ def _rect_marks(rng: np.random.Generator, shape: tuple[int, int], x0: float, y0:
     return mask.astype(np.float32) / 255.0
 
 
-def _template(rng, target: str, texel0: float, margin_m: float, levels: dict, marks: tuple[str, ...], marker: dict | None):
+def _template(rng, target: str, texel0: float, margin_m: np.ndarray, levels: dict, marks: tuple[str, ...], marker: dict | None):
     """The target's template: premultiplied grey ``T * A``, alpha ``A`` (float32), and the
-    affine map template texel -> target plane (m). The card (if ``margin_m`` > 0) surrounds
+    affine map template texel -> target plane (m). The card (if the margins ``margin_m``, beyond
+    AB, BC, CD, DA, are > 0) surrounds
     the target; edges lie on texel boundaries."""
     corners = target_corners_m(target)
     w, h = corners[2] - corners[0]
@@ -315,12 +320,12 @@ def _template(rng, target: str, texel0: float, margin_m: float, levels: dict, ma
     else:
         wt, ht = max(2, math.ceil(w / texel0)), max(2, math.ceil(h / texel0))
     tx, ty = w / wt, h / ht
-    mt = math.ceil(margin_m / min(tx, ty)) if margin_m > 0 else 0
-    shape = (ht + 2 * mt + 2 * _PAD, wt + 2 * mt + 2 * _PAD)
+    mt = [math.ceil(m / (ty if i % 2 == 0 else tx)) if m > 0 else 0 for i, m in enumerate(margin_m)]  # texels
+    shape = (ht + mt[0] + mt[2] + 2 * _PAD, wt + mt[1] + mt[3] + 2 * _PAD)
     A = np.zeros(shape, np.float32)
     T = np.zeros(shape, np.float32)
-    r0 = c0 = _PAD + mt
-    if mt:
+    r0, c0 = _PAD + mt[0], _PAD + mt[3]
+    if any(mt):
         A[_PAD : shape[0] - _PAD, _PAD : shape[1] - _PAD] = 1.0
         T[A > 0] = levels["card"]
     A[r0 : r0 + ht, c0 : c0 + wt] = 1.0
@@ -333,7 +338,7 @@ def _template(rng, target: str, texel0: float, margin_m: float, levels: dict, ma
             T += cover * (levels["marks"] - T)
     # texel (column, row) centre -> plane: the rectangle's first texel spans [-w/2, -w/2 + tx]
     aff = np.array([[tx, 0, -w / 2 - (c0 - 0.5) * tx], [0, ty, -h / 2 - (r0 - 0.5) * ty], [0, 0, 1.0]])
-    return T * A, A, aff, mt * min(tx, ty)
+    return T * A, A, aff
 
 
 def _warp_into(big: np.ndarray, TA: np.ndarray, A: np.ndarray, H_big: np.ndarray) -> None:
@@ -499,23 +504,23 @@ def composite(
     q = _apply_h(Hpx, corners_m)
     if q.min() < -0.5 + BORDER_MARGIN_PX or q[:, 0].max() > W - 0.5 - BORDER_MARGIN_PX or q[:, 1].max() > H - 0.5 - BORDER_MARGIN_PX:
         raise ValueError("composite: the overridden pose puts the target out of view")
-    sgn = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-    margin_m = 0.0
+    margin_m = np.zeros(4)  # beyond AB, BC, CD, DA on the plane: each side's own, so a steep view keeps the card in front
     if p["card_margin_px"] > 0:
         want = float(p["card_margin_px"])
-        margin_m = want / _jacobian_sv_min(Hpx, corners_m)
+        margin_m[:] = want / _jacobian_sv_min(Hpx, corners_m)
         if target == "marker":  # a quiet zone of 1-3 cells, and the isolated clearance
-            margin_m = MARKER_SIDE_M / marker_cells(family, p["marker_id"]).shape[0] * rng.uniform(1.0, 3.0)
+            margin_m[:] = MARKER_SIDE_M / marker_cells(family, p["marker_id"]).shape[0] * rng.uniform(1.0, 3.0)
             want = ISOLATED_CLEAR_PX
-        for _ in range(20):  # grow it until its narrowest part in the image is >= want px
-            gap = _gap_px(q, _apply_h(Hpx, corners_m + margin_m * sgn))
-            if gap >= want - 1e-6:
+        for _ in range(20):  # grow each until its narrowest part in the image is >= want px
+            gaps = _gaps_px(q, _apply_h(Hpx, _card(corners_m, margin_m)))
+            if np.all(gaps >= want - 1e-6):
                 break
-            margin_m *= want / max(gap, 1e-3) * 1.02
-        p["card_margin_px"] = _gap_px(q, _apply_h(Hpx, corners_m + margin_m * sgn))
-        if np.any((np.c_[corners_m + margin_m * sgn, np.ones(4)] @ Hpx.T)[:, 2] <= 0):
+            margin_m = np.where(gaps < want, margin_m * want / np.maximum(gaps, 1e-3) * 1.02, margin_m)
+        card = _card(corners_m, margin_m)
+        p["card_margin_px"] = float(_gaps_px(q, _apply_h(Hpx, card)).min())
+        if np.any((np.c_[card, np.ones(4)] @ Hpx.T)[:, 2] <= 0):
             raise ValueError("composite: the card reaches behind the camera (an overridden pose?)")
-    card = corners_m + margin_m * sgn
+    card = _card(corners_m, margin_m)
 
     # -- the canvas: photograph, dark regions under the card, card + target, clutter --
     up = np.array([[S, 0, (S - 1) / 2], [0, S, (S - 1) / 2], [0, 0, 1.0]])
@@ -525,7 +530,7 @@ def composite(
     texel0 = _MIN_MAGNIFICATION / _jacobian_sv_min(up @ Hpx, card)
     levels = {"card": p["card_level"], "target": p["target_level"], "marks": p["marks_level"]}
     marker = {"family": family, "id": p["marker_id"]} if target == "marker" else None
-    TA, A, aff, _ = _template(rng, target, texel0, margin_m, levels, tuple(p["marks"]), marker)
+    TA, A, aff = _template(rng, target, texel0, margin_m, levels, tuple(p["marks"]), marker)
     _warp_into(big, TA, A, up @ Hpx @ aff)
     p["clutter"] = _clutter(rng, big, S, q, p["target_level"]) if condition == "clutter" else []
     small = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA) if S > 1 else big

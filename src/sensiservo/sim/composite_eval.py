@@ -39,6 +39,7 @@ class Stats:
     seeds: dict[str, list[int]] = field(default_factory=lambda: collections.defaultdict(list))
     errors: list[np.ndarray] = field(default_factory=list)
     reasons: dict[str, collections.Counter] = field(default_factory=lambda: collections.defaultdict(collections.Counter))
+    reason_seeds: dict[str, list[int]] = field(default_factory=lambda: collections.defaultdict(list))
     min_side_px: dict[int, float] = field(default_factory=dict)  # seed -> the target's shortest side in the image
 
     def add(self, seed: int, outcome: str, err: np.ndarray | None = None, reason: str | None = None, min_side_px: float | None = None) -> None:
@@ -51,6 +52,7 @@ class Stats:
             self.errors.append(np.asarray(err, float))
         if reason:
             self.reasons[outcome][reason] += 1
+            self.reason_seeds[reason].append(seed)
 
     @property
     def found(self) -> int:
