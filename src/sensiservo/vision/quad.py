@@ -11,30 +11,48 @@ order, aspect ratio. In image pixels (y down) "clockwise" means a positive signe
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["poly_area", "is_convex_cw", "clockwise", "aspect"]
 
 
+# Scalar Python on the corners: for 4 points it is ~20x faster than the same formulas as
+# NumPy calls, and gives the same floating-point results (the same operations in the same order).
+
+
 def poly_area(c: np.ndarray) -> float:
     """Signed area (positive = clockwise in the image, y down)."""
-    x, y = c[:, 0], c[:, 1]
-    return float(0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    pts = np.asarray(c, dtype=float).tolist()
+    n = len(pts)
+    acc = 0.0
+    for i in range(n):
+        (x0, y0), (x1, y1) = pts[i], pts[(i + 1) % n]
+        acc += x0 * y1 - x1 * y0
+    return 0.5 * acc
 
 
 def is_convex_cw(c: np.ndarray, min_angle_deg: float) -> bool:
     """Convex, clockwise, and every interior angle within ``[min_angle_deg, 180 - min_angle_deg]``."""
-    e = np.roll(c, -1, axis=0) - c
-    cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
-    if not np.all(cross > 0):
+    pts = np.asarray(c, dtype=float).tolist()
+    k = len(pts)
+    e = [(pts[(i + 1) % k][0] - pts[i][0], pts[(i + 1) % k][1] - pts[i][1]) for i in range(k)]
+    for i in range(k):
+        (ax, ay), (bx, by) = e[i], e[(i + 1) % k]
+        if not ax * by - ay * bx > 0:
+            return False
+    n = [math.sqrt(ex * ex + ey * ey) for ex, ey in e]
+    if any(v <= 0 for v in n):
         return False
-    n = np.linalg.norm(e, axis=1)
-    if np.any(n <= 0):
-        return False
-    # interior angle at vertex i+1 between -e_i and e_{i+1}
-    cosang = np.sum(-e * np.roll(e, -1, axis=0), axis=1) / (n * np.roll(n, -1))
-    ang = np.degrees(np.arccos(np.clip(cosang, -1, 1)))
-    return bool(np.all(ang >= min_angle_deg) and np.all(ang <= 180 - min_angle_deg))
+    for i in range(k):
+        # interior angle at vertex i+1 between -e_i and e_{i+1}
+        (ax, ay), (bx, by) = e[i], e[(i + 1) % k]
+        cosang = (-ax * bx + -ay * by) / (n[i] * n[(i + 1) % k])
+        ang = math.degrees(math.acos(min(max(cosang, -1.0), 1.0)))
+        if not (ang >= min_angle_deg and ang <= 180 - min_angle_deg):
+            return False
+    return True
 
 
 def clockwise(c: np.ndarray) -> np.ndarray:

@@ -11,12 +11,15 @@ adjacent lines. Edge support, contrast and the fit residual decide whether it is
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from .camera import Camera
+from . import kernels
+from .camera import _UNDISTORT_CRITERIA, Camera
 from .quad import clockwise, is_convex_cw, poly_area
 
 __all__ = ["RefineParams", "Refined", "refine", "intersections"]
@@ -80,7 +83,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     ``ransac``: start the first pass from a RANSAC line (the corners may be a few px off);
     False when they are already within a pixel (the tracking pass)."""
     f = 0.5 * (camera.fx + camera.fy)
-    xy = camera.normalize(corners_px)
+    xy = camera.normalize(corners_px)  # checks the corners are finite
     centre = xy.mean(axis=0)
     normals = np.empty((4, 2))
     offsets = np.empty(4)
@@ -101,13 +104,14 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
         corners = intersections(normals, offsets)
         if corners is None:
             return Refined(False, "parallel edges")
-        uv_c = camera.project(corners)
+        uv_c = _project(camera, corners)
         if not is_convex_cw(clockwise(uv_c), p.min_corner_angle_deg * 0.5):
             return Refined(False, "not a convex quadrilateral")
         new_n, new_c = normals.copy(), offsets.copy()
         for j in range(4):
             a, b = corners[j], corners[(j + 1) % 4]
-            L = float(np.linalg.norm(uv_c[(j + 1) % 4] - uv_c[j]))
+            du, dv = uv_c[(j + 1) % 4] - uv_c[j]
+            L = math.sqrt(du * du + dv * dv)
             if L < p.min_side_px:
                 return Refined(False, "side too short")
             m = max(p.corner_margin_px, p.corner_margin_frac * L)
@@ -116,15 +120,11 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
                 return Refined(False, "side too short")
             s = (m + p.sample_step_px * (np.arange(ns) + 0.5)) / L
             s = s[s < 1 - m / L]
-            pts = a + s[:, None] * (b - a)
-            both = camera.project(np.concatenate([pts, pts + normals[j] * (1.0 / f)]))  # one OpenCV call
-            uv, nv = both[: len(pts)], both[len(pts) :] - both[: len(pts)]
-            nv /= np.linalg.norm(nv, axis=1, keepdims=True)
+            uv, nv = _side_profiles(camera, a, b, normals[j], 1.0 / f, s)
             e, con, valid, lvl = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px)
-            good = valid & (np.abs(e) <= W - R)
-            if good.sum() < max(8, 0.3 * len(s)):
+            good, epts = _edge_points(camera, uv, nv, e, valid, W - R)
+            if len(epts) < max(8, 0.3 * len(s)):
                 return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
-            epts = camera.normalize(uv[good] + e[good, None] * nv[good])
             fit = _robust_line(epts, normals[j], offsets[j], f, first=(it == 0 and ransac))
             if fit is None:
                 return Refined(False, f"edge {j}: line fit failed")
@@ -139,7 +139,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     corners = intersections(normals, offsets)
     if corners is None:
         return Refined(False, "parallel edges")
-    uv_c = camera.project(corners)
+    uv_c = _project(camera, corners)
     r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)))
     if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
         r.ok, r.why = False, "not a convex quadrilateral"
@@ -152,6 +152,59 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     return r
 
 
+def _side_profiles(camera: Camera, a: np.ndarray, b: np.ndarray, n: np.ndarray, step: float, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pixels where the profiles cross side ``a``-``b`` (normalized plane) at the
+    fractions ``s``, and the unit pixel directions of its outward normal ``n`` there."""
+    if not kernels.JIT:
+        pts = a + s[:, None] * (b - a)
+        both = camera.project(np.concatenate([pts, pts + n * step]))  # one call for both
+        uv, nv = both[: len(pts)], both[len(pts) :] - both[: len(pts)]
+        return uv, nv / np.linalg.norm(nv, axis=1, keepdims=True)
+    uv, nv = np.empty((len(s), 2)), np.empty((len(s), 2))
+    kernels.side_profiles(float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(n[0]), float(n[1]), step, s, *_intrinsics(camera), uv, nv)
+    return uv, nv
+
+
+def _edge_points(camera: Camera, uv, nv, e, valid, max_abs_e: float) -> tuple[np.ndarray, np.ndarray]:
+    """``good``: the profiles that show the edge within ``max_abs_e`` px of the side; and
+    their edge points, undistorted to the normalized plane."""
+    if not kernels.JIT:
+        good = valid & (np.abs(e) <= max_abs_e)
+        return good, camera.normalize(uv[good] + e[good, None] * nv[good])
+    good, xy = np.empty(len(uv), dtype=np.bool_), np.empty((len(uv), 2))
+    _, max_iter, eps = _UNDISTORT_CRITERIA
+    k = kernels.edge_points(uv, nv, e, valid, float(max_abs_e), *_intrinsics(camera), max_iter, eps, good, xy)
+    return good, xy[:k]
+
+
+def _intrinsics(camera: Camera) -> tuple[float, ...]:
+    """``fx, fy, cx, cy, k1, k2, p1, p2, k3`` as floats, for the kernels."""
+    d = camera.distortion
+    return (camera.fx, camera.fy, camera.cx, camera.cy, d[0], d[1], d[2], d[3], d[4] if len(d) > 4 else 0.0)
+
+
+def _project(camera: Camera, xy: np.ndarray) -> np.ndarray:
+    """``camera.project`` of finite points; compiled (``kernels.distort``) when numba is there."""
+    if not kernels.JIT:
+        return camera.project(xy)
+    xy = np.ascontiguousarray(xy, dtype=float).reshape(-1, 2)
+    out = np.empty_like(xy)
+    kernels.distort(xy, *_intrinsics(camera), out)
+    return out
+
+
+def _normalize(camera: Camera, uv: np.ndarray) -> np.ndarray:
+    """``camera.normalize`` of finite points; compiled (``kernels.undistort``, OpenCV's
+    iteration and stopping rule) when numba is there."""
+    if not kernels.JIT:
+        return camera.normalize(uv)
+    uv = np.ascontiguousarray(uv, dtype=float).reshape(-1, 2)
+    out = np.empty_like(uv)
+    _, max_iter, eps = _UNDISTORT_CRITERIA
+    kernels.undistort(uv, *_intrinsics(camera), max_iter, eps, out)
+    return out
+
+
 def intersections(normals: np.ndarray, offsets: np.ndarray) -> np.ndarray | None:
     """Corner j = line (j-1) x line j, i.e. the start of side j; None if two adjacent lines
     are parallel.
@@ -162,12 +215,15 @@ def intersections(normals: np.ndarray, offsets: np.ndarray) -> np.ndarray | None
            [ 2.,  1.],
            [-2.,  1.]])
     """
+    N, C = np.asarray(normals, dtype=float).tolist(), np.asarray(offsets, dtype=float).tolist()
     out = np.empty((4, 2))
-    for j in range(4):
-        A = np.array([normals[j - 1], normals[j]])
-        if abs(np.linalg.det(A)) < 1e-9:
+    for j in range(4):  # Cramer's rule: scalar Python is ~10x faster than 2x2 LAPACK calls
+        (a, b), (c, d) = N[j - 1], N[j]
+        det = a * d - b * c
+        if abs(det) < 1e-9:
             return None
-        out[j] = np.linalg.solve(A, [offsets[j - 1], offsets[j]])
+        e, g = C[j - 1], C[j]
+        out[j, 0], out[j, 1] = (e * d - b * g) / det, (a * g - e * c) / det
     return out
 
 
@@ -182,21 +238,68 @@ def _median(a: np.ndarray) -> float:
     return float(p[k]) if n % 2 else float(0.5 * (p[k - 1] + np.min(p[k:])))
 
 
-def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None):
-    """Sub-pixel edge position along each normal profile (px from ``uv``, positive outward),
-    the profile's contrast (``RefineParams.local_contrast_px``), whether it shows the edge, and
-    the mean grey levels inside / outside."""
+def _profiles(gray_f, uv, nv, W):
+    """The normal intensity profiles: rows of float32 grey levels sampled every ``dt`` = 0.5 px
+    from ``-W`` to ``W`` px along ``nv`` around ``uv``; the positions ``tm`` of their
+    derivative's samples (the mid points); and whether each lies wholly in the image."""
     dt = 0.5
     t = np.arange(-W, W + dt / 2, dt, dtype=np.float32)
     uv32, nv32 = uv.astype(np.float32), nv.astype(np.float32)
     X = uv32[:, None, 0] + t[None, :] * nv32[:, None, 0]
     Y = uv32[:, None, 1] + t[None, :] * nv32[:, None, 1]
     h, w = gray_f.shape
-    inside = (X.min(axis=1) >= 0) & (Y.min(axis=1) >= 0) & (X.max(axis=1) <= w - 1) & (Y.max(axis=1) <= h - 1)
+    # a profile is a straight segment: its extremes are its ends
+    x0, x1, y0, y1 = X[:, 0], X[:, -1], Y[:, 0], Y[:, -1]
+    inside = (np.minimum(x0, x1) >= 0) & (np.minimum(y0, y1) >= 0) & (np.maximum(x0, x1) <= w - 1) & (np.maximum(y0, y1) <= h - 1)
     # float32 throughout: grey levels need no more, and it halves the memory traffic
     prof = cv2.remap(gray_f, X, Y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    d = np.diff(prof, axis=1) / np.float32(dt)  # derivative at the mid points
     tm = (0.5 * (t[1:] + t[:-1])).astype(np.float32)
+    return prof, tm, dt, inside
+
+
+def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None):
+    """Sub-pixel edge position along each normal profile (px from ``uv``, positive outward),
+    the profile's contrast (``RefineParams.local_contrast_px``), whether it shows the edge, and
+    the mean grey levels inside / outside: the profiles sampled by ``cv2.remap``, analysed by
+    ``kernels.profile_edges`` when numba is there, else by :func:`_edge_offsets_reference`."""
+    if not kernels.JIT:
+        return _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px)
+    t, tm = _profile_grid(float(W))
+    n, m = len(uv), len(t)
+    X, Y = np.empty((n, m), np.float32), np.empty((n, m), np.float32)
+    inside = np.empty(n, dtype=np.bool_)
+    h, w = gray_f.shape
+    kernels.profile_maps(uv.astype(np.float32), nv.astype(np.float32), t, X, Y, inside, w, h)
+    prof = cv2.remap(gray_f, X, Y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    e, con, lo, hi = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    valid = np.empty(n, dtype=np.bool_)
+    kernels.profile_edges(prof, inside, tm, _DT, float(R), float(min_contrast), -1.0 if local_px is None else float(local_px), e, con, valid, lo, hi)
+    return e, con, valid, (lo, hi)
+
+
+_DT = 0.5  # sample spacing along a profile (px)
+
+
+@functools.lru_cache(maxsize=16)
+def _profile_grid(W: float) -> tuple[np.ndarray, np.ndarray]:
+    """A profile's sample positions ``t`` (``-W..W`` every 0.5 px) and the mid points ``tm``,
+    float32 (read-only: cached)."""
+    t = np.arange(-W, W + _DT / 2, _DT, dtype=np.float32)
+    tm = (0.5 * (t[1:] + t[:-1])).astype(np.float32)
+    t.flags.writeable = tm.flags.writeable = False
+    return t, tm
+
+
+def _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px=None):
+    """:func:`_edge_offsets` in NumPy and OpenCV (the reference of ``kernels.profile_edges``)."""
+    if gray_f.dtype != np.float32:
+        gray_f = gray_f.astype(np.float32)
+    prof, tm, dt, inside = _profiles(gray_f, uv, nv, W)
+    return _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px)
+
+
+def _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px):
+    d = np.diff(prof, axis=1) / np.float32(dt)  # derivative at the mid points
     k = np.argmax(d, axis=1)
     e = tm[k]
     dmax = d[np.arange(len(d)), k]
@@ -232,6 +335,32 @@ def _robust_line(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bo
     set of two-point hypotheses (most points within 1 px; RANSAC with a seeded generator).
     Later passes start from the current line, ignoring points more than 2.5 px from it.
     Then Tukey iterations with the scale from the median absolute residual."""
+    if not kernels.JIT:
+        return _robust_line_reference(pts, n0, c0, f, first)
+    m = len(pts)
+    hi, hj = _hypotheses(m) if (first and m >= 16) else _NO_HYPOTHESES
+    n, r, inl = np.empty(2), np.empty(m), np.empty(m, dtype=np.bool_)
+    c = kernels.robust_line(np.ascontiguousarray(pts, dtype=float), float(n0[0]), float(n0[1]), float(c0), float(f), hi, hj, 1.5 if first else 2.5, n, r, inl)
+    if np.isnan(c):
+        return None
+    return n, float(c), inl, r
+
+
+_NO_HYPOTHESES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+
+
+@functools.lru_cache(maxsize=1024)
+def _hypotheses(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The RANSAC pairs of :func:`_robust_line` for ``m`` points: 64 from the first and last
+    thirds, from a generator seeded with 0 (so, cached by ``m``)."""
+    g = np.random.default_rng(0)
+    i = g.integers(0, m // 3, 64)
+    j = g.integers(m - m // 3, m, 64)
+    return i, j
+
+
+def _robust_line_reference(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool):
+    """:func:`_robust_line` in NumPy (the reference of ``kernels.robust_line``)."""
     n, c = n0, c0
     if first and len(pts) >= 16:
         g = np.random.default_rng(0)
