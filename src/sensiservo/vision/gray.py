@@ -34,6 +34,18 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 
 def noise_sigma(gray: np.ndarray) -> float:
     """Robust sensor-noise estimate (grey levels) from horizontal pixel differences: the
-    median absolute difference ignores the few differences that straddle an edge."""
-    d = np.abs(np.diff(gray[::4].astype(np.int16), axis=1))
-    return float(1.4826 * np.median(d) / np.sqrt(2.0))
+    median absolute difference ignores the few differences that straddle an edge.
+
+    Every 4th row; the median comes from the histogram of the 256 possible differences
+    (exactly ``np.median`` of them, ~10x faster than sorting half a million values)."""
+    rows = np.asarray(gray)[::4]
+    if rows.dtype != np.uint8 or rows.ndim != 2 or rows.shape[1] < 2:
+        d = np.abs(np.diff(rows.astype(np.int16), axis=1))
+        return float(1.4826 * np.median(d) / np.sqrt(2.0))
+    d = cv2.absdiff(rows[:, 1:], rows[:, :-1])
+    cum = np.cumsum(np.bincount(d.ravel(), minlength=256))
+    n = int(cum[-1])
+    k = n // 2
+    at = lambda r: int(np.searchsorted(cum, r, side="right"))  # noqa: E731 - value of rank r
+    med = float(at(k)) if n % 2 else 0.5 * (at(k - 1) + at(k))
+    return float(1.4826 * med / np.sqrt(2.0))
