@@ -1,0 +1,122 @@
+"""The compiled inner loops of the edge refinement (vision.kernels) against their NumPy /
+OpenCV twins: the profile analysis, the robust line fit, the distortion model both ways, and
+whole refinements and tracked frames with the kernels switched off."""
+
+import numpy as np
+import pytest
+from spatialmath import SE3
+
+from sensiservo.sim import Envelope, RectangleTarget
+from sensiservo.sim.render import RenderSettings, render
+from sensiservo.vision import Camera, kernels
+from sensiservo.vision import refine as R
+from sensiservo.vision.extract import extract, track
+
+pytestmark = pytest.mark.skipif(not kernels.JIT, reason="numba not available: the NumPy path is the only one")
+
+CAM = Camera.Example()
+TARGET = RectangleTarget()
+
+
+def _frame(seed: int, **settings):
+    rng = np.random.default_rng(seed)
+    T = Envelope().sample(rng, TARGET, SE3.Trans(0, 0, -0.48), CAM)[1]
+    truth = CAM.project(TARGET.features(T).points)
+    return render(TARGET, T, CAM, RenderSettings(**settings), rng), truth, rng
+
+
+def _side_profiles(truth, rng, n=600, jitter_px=3.0):
+    """Profile centres scattered about the true top side, normals roughly outward."""
+    a, b = truth[0], truth[1]
+    s = rng.uniform(0.05, 0.95, n)
+    uv = a + s[:, None] * (b - a) + rng.normal(0, jitter_px, (n, 2))
+    d = (b - a) / np.linalg.norm(b - a)
+    nrm = np.array([d[1], -d[0]])
+    if nrm @ (truth.mean(axis=0) - a) > 0:
+        nrm = -nrm
+    nv = nrm + rng.normal(0, 0.02, (n, 2))
+    return uv, nv / np.linalg.norm(nv, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("W", [8.0, 21.0])
+@pytest.mark.parametrize("local_px", [None, 3.0])
+@pytest.mark.parametrize("noise", [0.0, 4.0])
+def test_profile_analysis_equals_the_numpy_reference(W, local_px, noise):
+    img, truth, rng = _frame(3, noise_gray=noise)
+    uv, nv = _side_profiles(truth, rng)
+    uv[:5] = [[-3.0, 10.0], [5.0, 5.0], [CAM.width - 2.0, 400.0], [800.0, CAM.height + 4.0], [1.0, 1.0]]  # off the image
+    gray_f = img.astype(np.float32)
+    e, con, valid, (lo, hi) = R._edge_offsets(gray_f, uv, nv, W, 4.0, 20.0, local_px)
+    e0, con0, valid0, (lo0, hi0) = R._edge_offsets_reference(gray_f, uv, nv, W, 4.0, 20.0, local_px)
+    assert np.array_equal(valid, valid0)
+    assert 0.3 < valid.mean() < 1.0  # both kinds of profile occur
+    # float32 sums in another order: ~1e-6 px, ~1e-5 grey levels
+    assert np.abs(e - e0).max() < 1e-4
+    assert np.abs(con - con0).max() < 1e-3
+    assert np.abs(lo - lo0).max() < 1e-3 and np.abs(hi - hi0).max() < 1e-3
+
+
+@pytest.mark.parametrize("first", [True, False])
+def test_robust_line_equals_the_numpy_reference(first):
+    rng = np.random.default_rng(5)
+    f = 0.5 * (CAM.fx + CAM.fy)
+    for trial in range(20):
+        m = int(rng.integers(10, 400))
+        phi = rng.uniform(0, np.pi)
+        n_true = np.array([-np.sin(phi), np.cos(phi)])
+        c_true = rng.uniform(-0.3, 0.3)
+        along = np.column_stack([np.cos(phi), np.sin(phi)]) * rng.uniform(-0.3, 0.3, (m, 1))
+        pts = along + (c_true + rng.normal(0, 0.3 / f, (m, 1))) * n_true
+        out = rng.random(m) < 0.15  # outliers, a few px off
+        pts[out] += rng.normal(0, 6 / f, (out.sum(), 1)) * n_true
+        n0 = n_true + rng.normal(0, 1e-3, 2)
+        n0 /= np.linalg.norm(n0)
+        c0 = c_true + rng.normal(0, 0.5 / f)
+        got, ref = R._robust_line(pts, n0, c0, f, first), R._robust_line_reference(pts, n0, c0, f, first)
+        assert (got is None) == (ref is None)
+        if ref is None:
+            continue
+        assert np.abs(got[0] - ref[0]).max() < 1e-12 and abs(got[1] - ref[1]) < 1e-12
+        assert np.array_equal(got[2], ref[2])
+        assert np.abs(got[3] - ref[3]).max() < 1e-9  # px
+    assert R._robust_line(np.zeros((5, 2)), np.array([0.0, 1.0]), 0.0, f, first) is None
+
+
+@pytest.mark.parametrize("cam", [CAM, Camera(900.0, 910.0, 330.0, 250.0, 640, 480, (0.2, -0.3, 1e-3, -2e-3))], ids=["example", "4-coefficient"])
+def test_distortion_kernels_equal_opencv(cam):
+    rng = np.random.default_rng(7)
+    uv = rng.uniform([-20, -20], [cam.width + 20, cam.height + 20], (2000, 2))
+    xy = cam.normalize(uv)  # OpenCV
+    assert np.abs(R._normalize(cam, uv) - xy).max() * cam.fx < 1e-9
+    assert np.abs(R._project(cam, xy) - cam.project(xy)).max() < 1e-9
+
+
+def _no_jit(monkeypatch):
+    monkeypatch.setattr(kernels, "JIT", False)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_refine_with_and_without_the_kernels(seed, monkeypatch):
+    img, truth, rng = _frame(seed, noise_gray=2.0)
+    start = truth + rng.normal(0, 2.0, truth.shape)
+    gray_f = img.astype(np.float32)
+    p = R.RefineParams(local_contrast_px=3.0)
+    fast = R.refine(gray_f, CAM, start, p)
+    _no_jit(monkeypatch)
+    ref = R.refine(gray_f, CAM, start, p)
+    assert fast.ok and ref.ok
+    assert np.abs(CAM.project(fast.corners_xy) - CAM.project(ref.corners_xy)).max() < 1e-4  # px
+    assert np.array_equal(fast.n_points, ref.n_points)
+    assert np.allclose(fast.support, ref.support) and np.allclose(fast.contrast, ref.contrast, atol=1e-3)
+
+
+def test_track_and_extract_with_and_without_the_kernels(monkeypatch):
+    img, truth, rng = _frame(4)
+    guess = truth + rng.normal(0, 5.0, truth.shape)
+    fast_t, fast_e = track(img, CAM, guess), extract(img, CAM)
+    _no_jit(monkeypatch)
+    ref_t, ref_e = track(img, CAM, guess), extract(img, CAM)
+    for a, b in ((fast_t, ref_t), (fast_e, ref_e)):
+        assert a.found and b.found
+        assert np.abs(a.corners_px - b.corners_px).max() < 1e-4
+        assert np.abs(a.corners_px - truth).max() < 0.1  # and both on the true corners
