@@ -16,7 +16,6 @@ the target), before any sub-pixel work (docs/vision.md, steps 1-2).
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import cv2
@@ -42,7 +41,9 @@ class DetectParams:
     hough_threshold: int = 30
     hough_min_length_px: float = 30.0
     hough_max_gap_px: float = 6.0
-    max_line_groups: int = 32
+    max_line_groups: int = 256
+    corner_reach: float = 1.0  # a corner lies at most this x a group's covered extent beyond it
+    max_quads: int = 50_000  # quadrilaterals from the corner graph (the first found)
     min_side_coverage: float = 0.3  # least share of every side of a Hough quadrilateral its segments cover
     group_angle_deg: float = 2.0
     # 4 lines pair into 2 "opposite" pairs: each pair at most this far from parallel (a
@@ -210,6 +211,44 @@ def _group_segments(segs: np.ndarray, camera: Camera, p: DetectParams) -> list[_
     return groups[: p.max_line_groups]
 
 
+def _corner_cycles(N, C, X, T, ext, ang, p: DetectParams, px: float) -> np.ndarray:
+    """Index quadruples ``(g1, g2, h1, h2)`` of line groups that close a quadrilateral: g1, g2
+    roughly opposite (``max_opposite_angle_deg``), h1, h2 too, and every g meets every h at a
+    plausible corner -- an intersection at most ``corner_reach`` times the covered extent of
+    each of the two groups (+ 10 px) beyond it. A corner graph instead of every 4 of the
+    longest lines: on a textured photograph the target's sides are rarely among the longest
+    groups, and random far intersections are no corners. ``px``: one pixel on the normalized
+    plane."""
+    K = len(N)
+    length = ext[:, 1] - ext[:, 0]
+    reach = p.corner_reach * length + 10.0 * px
+    with np.errstate(invalid="ignore"):
+        near = (T >= ext[:, 0, None] - reach[:, None]) & (T <= ext[:, 1, None] + reach[:, None])  # X[g, h] near g's segments
+        sane = np.all(np.isfinite(X), axis=-1) & np.all(np.abs(np.nan_to_num(X, nan=9.0)) <= 1.5, axis=-1)
+    A = near & near.T & sane & (ang > p.min_adjacent_angle_deg)
+    # opposite: nearly parallel, and apart (the distance of the middle of one's extent from the other)
+    mid = 0.5 * (ext[:, 0] + ext[:, 1])
+    Dd = np.column_stack([-N[:, 1], N[:, 0]])
+    M = N * C[:, None] + Dd * mid[:, None]  # middle points
+    dist = np.abs(M @ N.T - C[None, :])  # dist[g, h]: g's middle from h's line
+    O = (ang < p.max_opposite_angle_deg) & (np.minimum(dist, dist.T) > p.min_side_px * px)
+    np.fill_diagonal(O, False)
+    Ai = A.astype(np.int32)
+    pairs = np.argwhere(np.triu(O & ((Ai @ Ai) >= 2), 1))
+    out = []
+    for g1, g2 in pairs:
+        hs = np.flatnonzero(A[g1] & A[g2])
+        hs = hs[hs > g1]  # each quadrilateral once: g1 is its smallest index
+        if len(hs) < 2:
+            continue
+        i, j = np.nonzero(np.triu(O[np.ix_(hs, hs)], 1))
+        if len(i):
+            out.append(np.column_stack([np.full(len(i), g1), np.full(len(i), g2), hs[i], hs[j]]))
+        if sum(len(q) for q in out) >= p.max_quads:
+            break
+    return np.concatenate(out)[: p.max_quads] if out else np.zeros((0, 4), dtype=int)
+
+
 def _hough_candidates(
     groups: list[_Group], camera: Camera, p: DetectParams, min_area: float, blurred: np.ndarray, evidence_min_step: float
 ) -> list[Candidate]:
@@ -230,6 +269,7 @@ def _hough_candidates(
     T = np.einsum("ghk,gk->gh", X, D)  # position of X[g, h] along g
     # coverage: cumulative covered length of each group's segments along its line
     cov_at = np.zeros((K, K))
+    ext = np.empty((K, 2))  # the covered extent of each group along its line
     for g, grp in enumerate(groups):
         iv = np.array([sorted((a @ D[g], b @ D[g])) for a, b in grp.pts])
         iv = iv[np.argsort(iv[:, 0])]
@@ -240,6 +280,7 @@ def _hough_candidates(
             else:
                 merged.append([lo, hi])
         m = np.array(merged)
+        ext[g] = m[0, 0], m[-1, 1]
         bp = m.reshape(-1)  # breakpoints lo0 hi0 lo1 hi1 ...
         cum = np.concatenate([[0.0], np.cumsum(m[:, 1] - m[:, 0])])
         vals = np.empty(len(bp))
@@ -249,15 +290,7 @@ def _hough_candidates(
         ok = np.isfinite(t)
         cov_at[g, ok] = np.interp(t[ok], bp, vals)
     ang = np.degrees(np.arccos(np.clip(np.abs(N @ N.T), 0, 1)))  # angle between lines, 0-90
-
-    combos = np.array(list(itertools.combinations(range(K), 4)))
-    quads = np.concatenate([combos[:, [0, 1, 2, 3]], combos[:, [0, 2, 1, 3]], combos[:, [0, 3, 1, 2]]])
-    a1, a2, b1, b2 = quads.T
-    ok = (ang[a1, a2] < p.max_opposite_angle_deg) & (ang[b1, b2] < p.max_opposite_angle_deg)
-    for u in (a1, a2):
-        for v in (b1, b2):
-            ok &= ang[u, v] > p.min_adjacent_angle_deg
-    quads = quads[ok]
+    quads = _corner_cycles(N, C, X, T, ext, ang, p, 1.0 / (0.5 * (camera.fx + camera.fy)))
     if len(quads) == 0:
         return []
     a1, a2, b1, b2 = quads.T
@@ -331,7 +364,10 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
                     approx = a
                     break
             if touches:
-                a = cv2.approxPolyDP(hull, 0.02 * peri, True)
+                # a quadrilateral cut by the border has at most 6 straight sides (its own and the
+                # border's): the contour itself, not its hull, within 1 % of its perimeter (a disc
+                # or a blob needs more)
+                a = cv2.approxPolyDP(cnt, 0.01 * cv2.arcLength(cnt, True), True)
                 if len(a) <= 6 and area / hull_area > 0.9:
                     m = np.zeros_like(mask)
                     cv2.drawContours(m, [cnt], -1, 255, -1)

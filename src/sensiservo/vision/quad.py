@@ -11,29 +11,60 @@ order, aspect ratio. In image pixels (y down) "clockwise" means a positive signe
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "aspect"]
 
 
+# Scalar Python on the corners: for 4 points it is ~20x faster than the same formulas as
+# NumPy calls, and gives the same floating-point results (the same operations in the same order).
+
+
 def poly_area(c: np.ndarray) -> float:
     """Signed area (positive = clockwise in the image, y down)."""
-    return float(poly_areas(c))
+    pts = np.asarray(c, dtype=float).tolist()
+    n = len(pts)
+    acc = 0.0
+    for i in range(n):
+        (x0, y0), (x1, y1) = pts[i], pts[(i + 1) % n]
+        acc += x0 * y1 - x1 * y0
+    return 0.5 * acc
 
 
 def poly_areas(c: np.ndarray) -> np.ndarray:
-    """Signed areas of quadrilaterals ``(..., 4, 2)`` (positive = clockwise in the image)."""
+    """Signed areas of quadrilaterals ``(..., 4, 2)`` (positive = clockwise in the image):
+    :func:`poly_area` vectorised over many (the Hough candidates), NumPy twin of it."""
     x, y = c[..., 0], c[..., 1]
     return 0.5 * np.sum(x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y, axis=-1)
 
 
 def is_convex_cw(c: np.ndarray, min_angle_deg: float) -> bool:
     """Convex, clockwise, and every interior angle within ``[min_angle_deg, 180 - min_angle_deg]``."""
-    return bool(convex_cw(c, min_angle_deg))
+    pts = np.asarray(c, dtype=float).tolist()
+    k = len(pts)
+    e = [(pts[(i + 1) % k][0] - pts[i][0], pts[(i + 1) % k][1] - pts[i][1]) for i in range(k)]
+    for i in range(k):
+        (ax, ay), (bx, by) = e[i], e[(i + 1) % k]
+        if not ax * by - ay * bx > 0:
+            return False
+    n = [math.sqrt(ex * ex + ey * ey) for ex, ey in e]
+    if any(v <= 0 for v in n):
+        return False
+    for i in range(k):
+        # interior angle at vertex i+1 between -e_i and e_{i+1}
+        (ax, ay), (bx, by) = e[i], e[(i + 1) % k]
+        cosang = (-ax * bx + -ay * by) / (n[i] * n[(i + 1) % k])
+        ang = math.degrees(math.acos(min(max(cosang, -1.0), 1.0)))
+        if not (ang >= min_angle_deg and ang <= 180 - min_angle_deg):
+            return False
+    return True
 
 
 def convex_cw(c: np.ndarray, min_angle_deg: float) -> np.ndarray:
-    """:func:`is_convex_cw` of quadrilaterals ``(..., 4, 2)``, as a boolean array."""
+    """:func:`is_convex_cw` of quadrilaterals ``(..., 4, 2)``, as a boolean array (its NumPy
+    twin, vectorised over many)."""
     e = np.roll(c, -1, axis=-2) - c
     e1 = np.roll(e, -1, axis=-2)
     cross = e[..., 0] * e1[..., 1] - e[..., 1] * e1[..., 0]
