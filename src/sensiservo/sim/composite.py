@@ -23,9 +23,10 @@ else (background, clutter, marks inside the target) needs no such fidelity.
 - ``isolated``: the target on a light card whose margin is >= ``ISOLATED_CLEAR_PX`` in the
   image on every side; elsewhere a textured photograph, and dark regions (some cut by the image
   border) drawn under the card;
-- ``clutter``: as isolated, but the card margin is 0-4 px or there is no card, and 1-3 of the
-  target's sides have dark regions (as dark as the target or darker) 0-3 px from them outside,
-  along 20-70 % of the side, parallel or at up to 25 deg;
+- ``clutter``: as isolated, and 1-3 of the target's sides have dark regions (as dark as the
+  target or darker) drawn on the card 0-3 px from them outside, along 20-70 % of the side,
+  parallel or at up to 25 deg (the target stays darker than its card elsewhere: a dark
+  rectangle with dark clutter touching its sides);
 - ``hard``: isolated, with low contrast, strong blur (1-1.5 px), more noise, JPEG 40-70 and a
   small target (shortest side 40-55 px).
 
@@ -471,11 +472,10 @@ def composite(
     p["marks_level"] = p["target_level"] + rng.uniform(0.5, 1.0) * (p["card_level"] - p["target_level"])
     kinds = tuple(k for k in ("dots", "text", "logo") if rng.random() < 0.3)
     p["marks"] = kinds if target == "rectangle" else ()
-    if condition == "clutter":
-        has_card = rng.random() < 0.5
-        p["card_margin_px"] = float(rng.uniform(0.5, 4.0)) if has_card else 0.0
-    else:
-        p["card_margin_px"] = float(rng.uniform(ISOLATED_CLEAR_PX, 30.0))
+    # the target is dark on its card in every condition (a bare target on an arbitrary crop
+    # may be the brightest thing there: no "dark rectangle" to find); clutter is drawn on the
+    # card, touching the target's sides
+    p["card_margin_px"] = float(rng.uniform(ISOLATED_CLEAR_PX, 30.0))
     p["gradient"] = rng.uniform(0.2, 0.6) if hard else rng.uniform(0.0, 0.5)
     p["gradient_angle_deg"] = rng.uniform(0, 360)
     p["vignetting"] = rng.uniform(0.0, 0.4)

@@ -367,11 +367,17 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
                 # a quadrilateral cut by the border has at most 6 straight sides (its own and the
                 # border's): the contour itself, not its hull, within 1 % of its perimeter (a disc
                 # or a blob needs more)
-                a = cv2.approxPolyDP(cnt, 0.01 * cv2.arcLength(cnt, True), True)
-                if len(a) <= 6 and area / hull_area > 0.9:
+                a = cv2.approxPolyDP(cnt, 0.01 * cv2.arcLength(cnt, True), True).reshape(-1, 2)
+                # ... with a corner in the image (a dark background round the whole scene, its
+                # contour all along the border, is no cut-off target)
+                inner = (a[:, 0] > 2) & (a[:, 1] > 2) & (a[:, 0] < ws - 3) & (a[:, 1] < hs - 3)
+                if len(a) <= 6 and inner.any() and area / hull_area > 0.9:
                     m = np.zeros_like(mask)
                     cv2.drawContours(m, [cnt], -1, 255, -1)
-                    cut.append(CutRegion(area, float(cv2.mean(small, m)[0])))
+                    m &= mask  # the region's own pixels: holes (a light board inside it) are not
+                    n_px = 4.0 * cv2.countNonZero(m)
+                    if n_px / hull_area > 0.9:
+                        cut.append(CutRegion(n_px, float(cv2.mean(small, m)[0])))
                 continue
             if approx is None or len(approx) != 4:
                 continue

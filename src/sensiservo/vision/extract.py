@@ -23,6 +23,7 @@ found, is partly out of view, or the result is inconsistent, ``found`` is False 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -145,7 +146,9 @@ def extract(
     # verification (coarse) of every candidate, then full refinement of the best
     gray_f = gray.astype(np.float32)
     cut_quads = 0
-    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2)
+    # the coarse check of every candidate leaves the light-strip test to the full refinement of
+    # the chosen one (which falls back to the next candidate when it fails)
+    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2, max_strip_share=None)
     verified: list[tuple[Candidate, Refined]] = []
     rejected: list[str] = []
     for c in cands[: p.detect.max_candidates * 2]:
@@ -239,7 +242,8 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
         return _fail("lost: non-finite guess", diag, t_start)
     if not np.all(camera.in_image(guess, margin)):
         return _fail("lost: the guessed corners are not all in the image", diag, t_start)
-    r = local_search(gray.astype(np.float32), camera, guess, p.refine, p.track)
+    # tracking knows which quadrilateral is the target (the prediction): no light-strip test
+    r = local_search(gray.astype(np.float32), camera, guess, _tracking_refine(p.refine), p.track)
     if not r.ok:
         return _fail(f"lost: {r.why}", diag, t_start)
     corners_px = camera.project(r.corners_xy)
@@ -247,6 +251,11 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
         return _fail("partly_out_of_view: a tracked corner is outside the image or at its border", diag, t_start)
     labels = FeatureSet.from_corners(camera.normalize(guess), areas=RECTANGLE_AREAS)  # A-D as guessed
     return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
+
+
+@functools.lru_cache(maxsize=8)
+def _tracking_refine(rp: RefineParams) -> RefineParams:
+    return dataclasses.replace(rp, max_strip_share=None)
 
 
 def to_json_dict(extraction: Extraction) -> dict:

@@ -362,11 +362,13 @@ def _steps(analyse, prof, tm, inside, R, min_contrast, local_px, model):
         # where no dark-to-bright step shows, the strongest bright-to-dark one is the edge
         # (the outside is darker there); a rising step is preferred, so a thin light margin's
         # far side (falling, further out) is never taken where the target's own step shows
-        e2, con2, valid2, (lo2, hi2) = analyse(np.ascontiguousarray(-prof), tm, inside, R, min_contrast, local_px)
-        use = ~valid & valid2
-        e, con, valid = np.where(use, e2, e), np.where(use, con2, con), valid | use
-        lo, hi = np.where(use, -lo2, lo), np.where(use, -hi2, hi)
-        sgn[use] = -1.0
+        rest = np.flatnonzero(~valid & inside)  # only these need the second look
+        if len(rest):
+            e2, con2, valid2, (lo2, hi2) = analyse(np.ascontiguousarray(-prof[rest]), tm, inside[rest], R, min_contrast, local_px)
+            use = rest[valid2]
+            e[use], con[use], valid[use] = e2[valid2], con2[valid2], True
+            lo[use], hi[use] = -lo2[valid2], -hi2[valid2]
+            sgn[use] = -1.0
     return e, con, valid, (lo, hi), sgn
 
 
