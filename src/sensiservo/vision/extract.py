@@ -33,7 +33,7 @@ from ..features import RECTANGLE_AREAS, FeatureSet
 from .camera import Camera
 from .detect import Candidate, DetectParams, detect
 from .gray import to_gray
-from .identity import IdentityParams, aspect_mismatch, cut_off_target, label_shift, rank
+from .identity import IdentityParams, aspect_mismatch, frames_around, cut_off_target, label_shift, rank
 from .overlay import draw_overlay
 from .quad import poly_area
 from .refine import Refined, RefineParams, refine
@@ -55,7 +55,7 @@ __all__ = [
 _STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams}
 # the extractor's edges are tested by their local contrast (a side of a real target is often
 # bordered by a thin light margin and then dark clutter: ``RefineParams.local_contrast_px``)
-_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.5, max_rms_px=1.5)}
+_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.15, max_rms_px=1.5)}
 
 
 @dataclass(frozen=True, init=False)
@@ -165,6 +165,11 @@ def extract(
             rejected.append(r.why)
     diag["n_verified"] = len(verified)
 
+    if previous is None:
+        # a quadrilateral round a clearly darker verified one is its frame (a grey card on a
+        # white wall, a box's light face): the darker one inside is the target
+        frames = frames_around([camera.project(r.corners_xy) for _, r in verified], [r.inside_gray for _, r in verified], [r.outside_gray for _, r in verified])
+        verified = [v for k, v in enumerate(verified) if k not in frames]
     order = rank([r.corners_xy for _, r in verified], camera, previous, ip, [r.edge_weight() for _, r in verified])
     if previous is not None and verified and not order:
         if cut or cut_quads:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ..features import FeatureSet
@@ -26,7 +27,7 @@ from .camera import Camera
 from .detect import CutRegion
 from .quad import aspect, poly_area
 
-__all__ = ["IdentityParams", "aspect_mismatch", "rank", "cut_off_target", "label_shift"]
+__all__ = ["IdentityParams", "aspect_mismatch", "rank", "frames_around", "cut_off_target", "label_shift"]
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,27 @@ def rank(
     diag = max(np.linalg.norm(prev[0] - prev[2]), np.linalg.norm(prev[1] - prev[3]))
     dist = np.asarray([min(np.mean(np.linalg.norm(np.roll(xy, -k, axis=0) - prev, axis=1)) for k in range(4)) for xy in corners_xy])
     return [int(i) for i in np.argsort(dist) if dist[i] <= p.max_jump_frac * diag]
+
+
+def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outside_gray: list[float]) -> set[int]:
+    """Indices of the quadrilaterals (px) that hold another one wholly inside them whose inside
+    is darker by more than half their own contrast (outside - inside): a frame round the target
+    (a grey card on a white wall), not the target.
+
+    >>> big = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 80.0], [0.0, 80.0]])
+    >>> frames_around([big, big * 0.5 + 20], [180.0, 120.0], [230.0, 180.0])
+    {0}
+    """
+    out: set[int] = set()
+    for i, outer in enumerate(corners_px):
+        poly = np.asarray(outer, dtype=np.float32).reshape(-1, 1, 2)
+        for j, inner in enumerate(corners_px):
+            if i == j or not inside_gray[j] < inside_gray[i] - 0.5 * (outside_gray[i] - inside_gray[i]):
+                continue
+            if all(cv2.pointPolygonTest(poly, (float(u), float(v)), False) > 0 for u, v in inner):
+                out.add(i)
+                break
+    return out
 
 
 def cut_off_target(area_px: float, inside_gray: float, outside_gray: float, cut_regions: list[CutRegion], p: IdentityParams) -> str | None:

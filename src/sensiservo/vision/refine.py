@@ -209,9 +209,15 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, n: int = 
             continue
         mid = 0.5 * (lo + hi)
         pts = a + s * (b - a)
-        e, _, valid, _, _ = _edge_offsets(gray_f, pts + mid * nin, -np.tile(nin, (n, 1)), 0.5 * (hi - lo) + R, R, p.min_contrast_gray, p.local_contrast_px)
+        e, _, valid, (lv_lo, lv_hi), _ = _edge_offsets(gray_f, pts + mid * nin, -np.tile(nin, (n, 1)), 0.5 * (hi - lo) + R, R, p.min_contrast_gray, p.local_contrast_px)
         ok = valid & (np.abs(e) <= 0.5 * (hi - lo))
-        if ok.sum() < 0.3 * n:
+        # a strip stays bright from its inner edge out to the side (half-way there, the level
+        # is nearer the bright one); a light mark (a letter's stroke) is dark again beyond it
+        depth = mid - e
+        half = (pts + 0.5 * depth[:, None] * nin).astype(np.float32).reshape(1, -1, 2)
+        lv_half = cv2.remap(gray_f, half[..., 0], half[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+        ok &= (depth > 2 * R) & (lv_half > 0.5 * (lv_lo + lv_hi))
+        if ok.sum() < 3:
             continue
         # the strip's inner edge is a straight line, not parallel under perspective: depth
         # linear along the side, fitted to the points near the median depth (marks are
