@@ -2,6 +2,9 @@
 (Debian package visp-images-data), against the independent reference corners of
 ``tests/data/mire2_corners.json`` (scripts/mire2_reference.py: a homography from the dots).
 
+Frames are split into ``isolated`` (every side of the square clear of anything as dark as
+it, judged from the image at the reference corners: :func:`frame_class`) and ``clutter``.
+
 The square has no distinguishable corners, so the error of a frame is taken over the best of
 the 4 cyclic labellings. A result more than ``--wrong-px`` from the reference is counted as
 wrong, not as found. The nominal camera of the image size is used (``vision.nominal``): the
@@ -27,6 +30,32 @@ DATA = Path("/usr/share/visp-images-data/ViSP-images/mire-2")
 REF = Path(__file__).resolve().parents[1] / "tests" / "data" / "mire2_corners.json"
 
 
+def frame_class(gray: np.ndarray, corners: np.ndarray, d_px: float = 4.0, step_gray: float = 40.0) -> str:
+    """``"isolated"`` when every side of the reference quadrilateral is clear: at >= 90 % of 24
+    points along it, the grey level ``d_px`` outside is >= ``step_gray`` above the median level
+    ``d_px`` inside (all sides); else ``"clutter"`` (a side touched by something about as dark
+    as the target). From the image and the reference only, not from the finder."""
+    c = np.asarray(corners, dtype=float)
+    centre = c.mean(axis=0)
+    s = np.linspace(0.1, 0.9, 24)[:, None]
+    g = gray.astype(np.float32)
+    inner, outer = [], []
+    for j in range(4):
+        a, b = c[j], c[(j + 1) % 4]
+        t = (b - a) / np.linalg.norm(b - a)
+        n = np.array([t[1], -t[0]])
+        if n @ (centre - a) > 0:
+            n = -n
+        pts = a + s * (b - a)
+        xy = np.concatenate([pts - d_px * n, pts + d_px * n]).astype(np.float32).reshape(1, -1, 2)
+        v = cv2.remap(g, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+        inner.append(v[:24])
+        outer.append(v[24:])
+    level = float(np.median(np.concatenate(inner)))
+    clear = all(np.mean(o >= level + step_gray) >= 0.9 for o in outer)
+    return "isolated" if clear else "clutter"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--step", type=int, default=1, help="every n-th frame")
@@ -35,28 +64,34 @@ def main() -> None:
     if not DATA.is_dir():
         raise SystemExit(f"{DATA} is missing: apt-get install visp-images-data")
     ref = json.loads(REF.read_text())["frames"]
-    outcome: collections.Counter = collections.Counter()
-    errs = []
+    outcome: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
+    errs: dict[str, list] = collections.defaultdict(list)
     for key, corners in sorted(ref.items()):
         if corners is None or int(key) % a.step:
             continue
         g = cv2.imread(str(DATA / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
-        ex = extract(g, nominal_camera(g.shape[1], g.shape[0]))
-        if not ex.found:
-            outcome[ex.reason.split(":")[0]] += 1
-            continue
         r = np.asarray(corners)
-        e = min((np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - r, axis=1) for k in range(4)), key=np.max)
-        if e.max() > a.wrong_px:
-            outcome["wrong"] += 1
+        ex = extract(g, nominal_camera(g.shape[1], g.shape[0]))
+        cls = frame_class(g, r)
+        if not ex.found:
+            res = ex.reason.split(":")[0]
+        else:
+            e = min((np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - r, axis=1) for k in range(4)), key=np.max)
+            res = "wrong" if e.max() > a.wrong_px else "found"
+            if res == "found":
+                errs["all"].append(e)
+                errs[cls].append(e)
+        outcome["all"][res] += 1
+        outcome[cls][res] += 1
+    for cls in ("all", "isolated", "clutter"):
+        o = +outcome[cls]
+        n = sum(o.values())
+        if not n:
             continue
-        outcome["found"] += 1
-        errs.append(e)
-    n = sum(outcome.values())
-    print(f"mire-2: {n} frames with a reference; " + ", ".join(f"{k} {v} ({v / n:.0%})" for k, v in outcome.most_common()))
-    if errs:
-        e = np.concatenate(errs)
-        print(f"corner error vs reference (found frames): median {np.median(e):.3f} px, p90 {np.percentile(e, 90):.3f} px, max {e.max():.3f} px")
+        print(f"mire-2, {cls}: {n} frames with a reference; " + ", ".join(f"{k} {v} ({v / n:.0%})" for k, v in o.most_common()))
+        if errs[cls]:
+            e = np.concatenate(errs[cls])
+            print(f"  corner error vs reference (found frames): median {np.median(e):.3f} px, p90 {np.percentile(e, 90):.3f} px, max {e.max():.3f} px")
 
 
 if __name__ == "__main__":

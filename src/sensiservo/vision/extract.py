@@ -33,7 +33,7 @@ from ..features import RECTANGLE_AREAS, FeatureSet
 from .camera import Camera
 from .detect import Candidate, DetectParams, detect
 from .gray import to_gray
-from .identity import IdentityParams, aspect_mismatch, frames_around, cut_off_target, label_shift, rank
+from .identity import IdentityParams, aspect_mismatch, cut_off_target, dark_share, frames_around, label_shift, rank
 from .overlay import draw_overlay
 from .quad import poly_area
 from .refine import Refined, RefineParams, refine
@@ -170,7 +170,9 @@ def extract(
         # white wall, a box's light face): the darker one inside is the target
         frames = frames_around([camera.project(r.corners_xy) for _, r in verified], [r.inside_gray for _, r in verified], [r.outside_gray for _, r in verified])
         verified = [v for k, v in enumerate(verified) if k not in frames]
-    order = rank([r.corners_xy for _, r in verified], camera, previous, ip, [r.edge_weight() for _, r in verified])
+    # the ranking weight: the edge evidence, and how much of the inside is dark
+    weights = [r.edge_weight() * dark_share(gray_f, camera.project(r.corners_xy), r.inside_gray, r.outside_gray) for _, r in verified]
+    order = rank([r.corners_xy for _, r in verified], camera, previous, ip, weights)
     if previous is not None and verified and not order:
         if cut or cut_quads:
             return _fail("partly_out_of_view: no candidate near the previous features, a dark region touches the border", diag, t_start)

@@ -27,7 +27,7 @@ from .camera import Camera
 from .detect import CutRegion
 from .quad import aspect, poly_area
 
-__all__ = ["IdentityParams", "aspect_mismatch", "rank", "frames_around", "cut_off_target", "label_shift"]
+__all__ = ["IdentityParams", "aspect_mismatch", "rank", "dark_share", "frames_around", "cut_off_target", "label_shift"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,27 @@ def rank(
     diag = max(np.linalg.norm(prev[0] - prev[2]), np.linalg.norm(prev[1] - prev[3]))
     dist = np.asarray([min(np.mean(np.linalg.norm(np.roll(xy, -k, axis=0) - prev, axis=1)) for k in range(4)) for xy in corners_xy])
     return [int(i) for i in np.argsort(dist) if dist[i] <= p.max_jump_frac * diag]
+
+
+def dark_share(gray_f: np.ndarray, corners_px: np.ndarray, inside_gray: float, outside_gray: float, n: int = 12) -> float:
+    """Share of an ``n`` x ``n`` grid of points inside the quadrilateral (bilinear in its
+    corners, 10-90 % across) darker than midway between the grey levels inside and outside
+    its edges: ~1 for the target (less its marks), lower for a quadrilateral that edges of
+    the background happen to close round a mix of dark and light.
+
+    >>> img = np.full((100, 100), 200, np.float32); img[20:80, 20:80] = 40
+    >>> sq = np.array([[20.0, 20.0], [79.0, 20.0], [79.0, 79.0], [20.0, 79.0]])
+    >>> dark_share(img, sq, 40.0, 200.0), dark_share(img, sq + [30.0, 0.0], 40.0, 200.0)
+    (1.0, 0.5)
+    """
+    c = np.asarray(corners_px, dtype=np.float64)
+    u = np.linspace(0.1, 0.9, n)
+    U, V = np.meshgrid(u, u)
+    U, V = U.ravel()[:, None], V.ravel()[:, None]
+    pts = (1 - U) * (1 - V) * c[0] + U * (1 - V) * c[1] + U * V * c[2] + (1 - U) * V * c[3]
+    xy = pts.astype(np.float32).reshape(1, -1, 2)
+    v = cv2.remap(gray_f, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+    return float(np.mean(v < 0.5 * (inside_gray + outside_gray)))
 
 
 def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outside_gray: list[float]) -> set[int]:

@@ -143,7 +143,8 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             L = math.sqrt(du * du + dv * dv)
             if L < p.min_side_px:
                 return Refined(False, "side too short")
-            m = max(p.corner_margin_px, p.corner_margin_frac * L)
+            # (on a short side at most a fifth of it, so that a 40 px side keeps 24 px of profiles)
+            m = max(min(p.corner_margin_px, 0.2 * L), p.corner_margin_frac * L)
             # a coarse step still leaves ``min_profiles`` on a short side (or all there are at 1 px)
             step = max(min(p.sample_step_px, (L - 2 * m) / p.min_profiles), min(1.0, p.sample_step_px))
             ns = int((L - 2 * m) / step)
@@ -204,19 +205,21 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, n: int = 
         t = (b - a) / np.linalg.norm(b - a)
         nin = np.array([-t[1], t[0]])  # inward for a clockwise quad (y down)
         extent = float(np.max((c - a) @ nin))
-        lo, hi = 4.0, 0.45 * extent
+        lo, hi = 4.0, 0.45 * extent  # the profiles end 4 px inside the side: its own step is no strip
         if hi <= lo + 2:
             continue
         mid = 0.5 * (lo + hi)
         pts = a + s * (b - a)
-        e, _, valid, (lv_lo, lv_hi), _ = _edge_offsets(gray_f, pts + mid * nin, -np.tile(nin, (n, 1)), 0.5 * (hi - lo) + R, R, p.min_contrast_gray, p.local_contrast_px)
-        ok = valid & (np.abs(e) <= 0.5 * (hi - lo))
-        # a strip stays bright from its inner edge out to the side (half-way there, the level
-        # is nearer the bright one); a light mark (a letter's stroke) is dark again beyond it
+        e, _, valid, (lv_lo, lv_hi), _ = _edge_offsets(gray_f, pts + mid * nin, -np.tile(nin, (n, 1)), 0.5 * (hi - lo), R, p.min_contrast_gray, p.local_contrast_px)
+        ok = valid & (np.abs(e) <= 0.5 * (hi - lo) - R)
+        # a strip stays bright from its inner edge out to the side (a quarter, half and three
+        # quarters of the way there, the level is nearer the bright one); a light mark (a dot,
+        # a letter) is dark again beyond it
         depth = mid - e
-        half = (pts + 0.5 * depth[:, None] * nin).astype(np.float32).reshape(1, -1, 2)
-        lv_half = cv2.remap(gray_f, half[..., 0], half[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
-        ok &= (depth > 2 * R) & (lv_half > 0.5 * (lv_lo + lv_hi))
+        fr = np.array([0.25, 0.5, 0.75])
+        way = (pts[:, None, :] + (fr[None, :, None] * depth[:, None, None]) * nin).astype(np.float32).reshape(1, -1, 2)
+        lv_way = cv2.remap(gray_f, way[..., 0], way[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(n, 3)
+        ok &= (depth > 2 * R) & np.all(lv_way > 0.5 * (lv_lo + lv_hi)[:, None], axis=1)
         if ok.sum() < 3:
             continue
         # the strip's inner edge is a straight line, not parallel under perspective: depth
@@ -229,7 +232,11 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, n: int = 
             if near.sum() < 2:
                 break
             fit = np.polyfit(x[near], y[near], 1)
-        share = float(np.mean(ok & (np.abs(np.polyval(fit, s[:, 0]) - e) <= 2.0)))
+        on = ok & (np.abs(np.polyval(fit, s[:, 0]) - e) <= 2.0)
+        # its longest unbroken run: a strip's edge is one stretch; marks in a row (dots
+        # parallel to the side) are several short ones
+        runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]]))))[::2]
+        share = float(runs.max() / n) if len(runs) else 0.0
         if share > best[1]:
             best = (j, share, mid - float(np.polyval(fit, 0.5)))
     return best
@@ -458,7 +465,7 @@ def _robust_line(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bo
     if not kernels.JIT:
         return _robust_line_reference(pts, n0, c0, f, first)
     m = len(pts)
-    hi, hj = _hypotheses(m) if (first and m >= 16) else _NO_HYPOTHESES
+    hi, hj = _hypotheses(m) if (first and m >= 8) else _NO_HYPOTHESES
     n, r, inl = np.empty(2), np.empty(m), np.empty(m, dtype=np.bool_)
     c = kernels.robust_line(np.ascontiguousarray(pts, dtype=float), float(n0[0]), float(n0[1]), float(c0), float(f), hi, hj, 1.5 if first else 2.5, n, r, inl)
     if np.isnan(c):
@@ -472,7 +479,11 @@ _NO_HYPOTHESES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
 @functools.lru_cache(maxsize=1024)
 def _hypotheses(m: int) -> tuple[np.ndarray, np.ndarray]:
     """The RANSAC pairs of :func:`_robust_line` for ``m`` points: 64 from the first and last
-    thirds, from a generator seeded with 0 (so, cached by ``m``)."""
+    thirds, from a generator seeded with 0 (so, cached by ``m``); below 16 points (a short
+    side), every pair of the first and last halves."""
+    if m < 16:
+        i, j = np.meshgrid(np.arange(m // 2), np.arange(m - m // 2, m), indexing="ij")
+        return i.ravel().astype(np.int64), j.ravel().astype(np.int64)
     g = np.random.default_rng(0)
     i = g.integers(0, m // 3, 64)
     j = g.integers(m - m // 3, m, 64)
@@ -482,11 +493,8 @@ def _hypotheses(m: int) -> tuple[np.ndarray, np.ndarray]:
 def _robust_line_reference(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool):
     """:func:`_robust_line` in NumPy (the reference of ``kernels.robust_line``)."""
     n, c = n0, c0
-    if first and len(pts) >= 16:
-        g = np.random.default_rng(0)
-        m = len(pts)
-        i = g.integers(0, m // 3, 64)
-        j = g.integers(m - m // 3, m, 64)
+    if first and len(pts) >= 8:
+        i, j = _hypotheses(len(pts))
         d = pts[j] - pts[i]
         nn = np.column_stack([d[:, 1], -d[:, 0]])
         nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-15)

@@ -1,0 +1,115 @@
+"""The finder's models for what real photographs show, each on a drawn image whose true corners
+are exact (drawn at 8x and area-averaged): a side whose outside turns darker than the target
+along it (edge model "either"), a light strip between the target and dark clutter (the strip's
+far edge is no side of the target), a grey card round the target on a white wall (a frame, not
+the target), a dark background filling the image round the board (no cut-off target), and a
+target whose sides are shorter than many lines of a textured background (the corner graph)."""
+
+import cv2
+import numpy as np
+import pytest
+
+from sensiservo.vision.extract import extract
+from sensiservo.vision.identity import frames_around
+from sensiservo.vision.nominal import nominal_camera
+from sensiservo.vision.refine import RefineParams, refine
+
+W, H, S = 320, 240, 8
+
+
+def _draw(polys_and_levels, background=200.0, blur=0.8, noise=1.0, seed=0):
+    """Polygons (px, pixel centres at integer coordinates) filled in order on ``background``,
+    drawn at S x and area-averaged; blur and noise after."""
+    big = np.full((H * S, W * S), background, np.float32)
+    for poly, level in polys_and_levels:
+        pts = np.round((np.asarray(poly, float) + 0.5) * S - 0.5).astype(np.int32)
+        cv2.fillPoly(big, [pts], float(level))
+    img = cv2.resize(big, (W, H), interpolation=cv2.INTER_AREA)
+    if blur:
+        img = cv2.GaussianBlur(img, (0, 0), blur)
+    img = img + np.random.default_rng(seed).normal(0, noise, img.shape)
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+def _rect(x0, y0, x1, y1):
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float)
+
+
+def _err(found, truth):
+    return min(np.linalg.norm(np.roll(found, -k, axis=0) - truth, axis=1).max() for k in range(4))
+
+
+CAM = nominal_camera(W, H)
+TARGET = _rect(90.0, 70.0, 222.0, 150.5)
+
+
+def test_either_model_keeps_a_side_whose_outside_turns_darker():
+    # the target (grey 100) on a light ground; beyond its right side the upper half is light
+    # (200), the lower half dark (30): the edge rises outward there, then falls
+    dark = np.array([[222.0, 110.0], [300.0, 110.0], [300.0, 200.0], [222.0, 200.0]])
+    img = _draw([(TARGET, 100.0), (dark, 30.0)])
+    g = img.astype(np.float32)
+    start = TARGET + np.array([[1.0, -1.0], [-1.5, 1.0], [1.0, 1.5], [-1.0, -1.0]])
+    rising = refine(g, CAM, start, RefineParams(local_contrast_px=3.0))
+    either = refine(g, CAM, start, RefineParams(local_contrast_px=3.0, edge_model="either"))
+    assert not rising.ok and ("1" in rising.why), rising.why  # half of the right side shows no rising edge
+    assert either.ok, either.why
+    assert either.support[1] > 0.9 and 0.3 < either.dark_share[1] < 0.7, (either.support, either.dark_share)
+    assert np.all(either.dark_share[[0, 2, 3]] == 1.0)
+    # (the drawing puts an edge up to 1/8 px off where two polygons meet: fillPoly's boundary)
+    assert _err(CAM.project(either.corners_xy), TARGET) < 0.3
+
+
+def test_a_light_strip_is_not_part_of_the_target():
+    # the target (40) with a light strip (180, 14 px) above it and dark clutter (50) beyond:
+    # the strip's far edge with the target's other 3 sides is also a dark-inside quadrilateral
+    strip_far = 70.0 - 14.0
+    clutter = _rect(60.0, 10.0, 260.0, strip_far)
+    img = _draw([(clutter, 50.0), (_rect(80.0, strip_far, 235.0, 165.0), 180.0), (TARGET, 40.0)], background=170.0)
+    merged = np.array([[90.0, strip_far], [222.0, strip_far], [222.0, 150.5], [90.0, 150.5]])
+    r = refine(img.astype(np.float32), CAM, merged, RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.15))
+    assert not r.ok and "light strip" in r.why, r.why
+    ex = extract(img, CAM)
+    assert ex.found, ex.reason
+    assert _err(ex.corners_px, TARGET) < 0.3
+
+
+def test_a_grey_card_round_the_target_is_its_frame():
+    card = _rect(60.0, 45.0, 255.0, 180.0)
+    img = _draw([(card, 170.0), (TARGET, 120.0)], background=235.0)
+    ex = extract(img, CAM)
+    assert ex.found, ex.reason
+    assert _err(ex.corners_px, TARGET) < 0.3  # not the card (it is darker than the wall too)
+    # the rule itself: the outer one of two nested quadrilaterals, when the inner is darker
+    assert frames_around([card, TARGET], [170.0, 120.0], [235.0, 170.0]) == {0}
+    assert frames_around([card, TARGET], [170.0, 160.0], [235.0, 170.0]) == set()  # not clearly darker
+
+
+def test_a_dark_background_round_the_board_is_no_cut_off_target():
+    board = np.array([[40.0, 30.0], [290.0, 20.0], [300.0, 215.0], [30.0, 225.0]])
+    img = _draw([(board, 210.0), (TARGET, 35.0)], background=25.0)  # darker than the target
+    ex = extract(img, CAM)
+    assert ex.found, ex.reason
+    assert _err(ex.corners_px, TARGET) < 0.3
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_short_sides_among_many_longer_lines_are_found(seed):
+    # a small target (sides 62 and 38 px) among 60 longer light and dark bars (a textured
+    # poster): its sides are far from the longest line groups
+    rng = np.random.default_rng(seed)
+    small = np.array([[140.0, 100.0], [202.0, 104.0], [199.5, 142.0], [137.5, 138.0]])
+    card = np.array([[125.0, 85.0], [218.0, 90.0], [214.0, 157.0], [122.0, 152.0]])
+    bars = []
+    while len(bars) < 60:
+        c = rng.uniform([0, 0], [W, H])
+        if np.linalg.norm(c - small.mean(axis=0)) < 90:
+            continue
+        a = rng.uniform(0, np.pi)
+        d = np.array([np.cos(a), np.sin(a)]) * rng.uniform(45, 110)
+        n = np.array([-d[1], d[0]]) / np.linalg.norm(d) * rng.uniform(2, 5)
+        bars.append((np.array([c - d - n, c + d - n, c + d + n, c - d + n]), float(rng.choice([20.0, 240.0]))))
+    img = _draw([*bars, (card, 215.0), (small, 45.0)], background=130.0, seed=seed)
+    ex = extract(img, CAM)
+    assert ex.found, ex.reason
+    assert _err(ex.corners_px, small) < 0.4
