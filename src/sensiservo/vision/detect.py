@@ -5,10 +5,11 @@ the target), before any sub-pixel work (docs/vision.md, steps 1-2).
    probabilistic Hough transform (``cv2.HoughLinesP``);
 2. **candidates**: (a) Hough segments are undistorted (``camera.normalize`` of their end
    points, so that the curved edges of a distorted image become straight), merged into lines
-   by orientation and position, and every 4 lines that pair into a convex quadrilateral are
-   scored by how much of each side the segments cover; (b) the dark regions of the image at a
-   few grey thresholds whose convex hull is a quadrilateral. Dark regions that touch the image
-   border are returned apart, as *cut regions* (a target partly out of view?);
+   by orientation and position; 4 lines close a quadrilateral when they form two roughly
+   opposite pairs that meet at plausible corners (a corner graph: ``_corner_cycles``) and
+   their segments cover enough of each side; (b) the dark regions of the image at a few grey
+   thresholds whose convex hull is a quadrilateral. Straight-sided dark regions that touch
+   the image border are returned apart, as *cut regions* (a target partly out of view?);
 3. **ranking**: the candidates are ordered by their edge evidence (``_evidence``: along every
    whole side, the share of points darker just inside than just outside), so that the few the
    refinement verifies are the likeliest.
@@ -33,7 +34,10 @@ class DetectParams:
     """Tuning of :func:`detect` (pixels refer to the input image)."""
 
     # edge detection
-    pre_blur_px: float = 1.0  # Gaussian sigma before Canny and thresholding
+    # an image with a side longer than this is searched k times smaller (k the least integer
+    # that brings it within; the candidates are refined at full resolution); None: never
+    max_detect_px: int | None = 900
+    pre_blur_px: float = 1.0  # Gaussian sigma before Canny and thresholding (of the searched image)
     canny_low: float | None = None  # None: automatic (from the estimated noise)
     canny_high: float | None = None
     canny_min_high: float = 40.0  # floor of the automatic high threshold (Sobel units)
@@ -88,38 +92,54 @@ class Detection:
 
 
 def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
-    """Candidate quadrilaterals of the grey uint8 image ``gray`` (the size of ``camera``)."""
+    """Candidate quadrilaterals of the grey uint8 image ``gray`` (the size of ``camera``).
+
+    An image larger than ``max_detect_px`` is searched ``k`` times smaller (area-averaged:
+    the candidates are approximate corners, refined at full resolution), with the pixel
+    thresholds scaled to match."""
     h, w = gray.shape
-    blurred = cv2.GaussianBlur(gray, (0, 0), p.pre_blur_px) if p.pre_blur_px > 0 else gray
-    noise = noise_sigma(gray)
+    k = max(1, int(np.ceil(max(h, w) / p.max_detect_px))) if p.max_detect_px else 1
+    work = cv2.resize(gray, (w // k, h // k), interpolation=cv2.INTER_AREA) if k > 1 else gray
+    blurred = cv2.GaussianBlur(work, (0, 0), p.pre_blur_px) if p.pre_blur_px > 0 else work
+    noise = noise_sigma(work)
     high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, 8.0 * noise)
     low = p.canny_low if p.canny_low is not None else 0.5 * high
     edges = cv2.Canny(blurred, low, high, L2gradient=True)
-    segs = cv2.HoughLinesP(edges, 1, np.pi / 360, p.hough_threshold, None, p.hough_min_length_px, p.hough_max_gap_px)
+    votes = max(10, int(round(p.hough_threshold / k)))
+    segs = cv2.HoughLinesP(edges, 1, np.pi / 360, votes, None, p.hough_min_length_px / k, p.hough_max_gap_px / k)
     segs = np.zeros((0, 4)) if segs is None else np.asarray(segs, dtype=float).reshape(-1, 4)
+    segs = segs * k + 0.5 * (k - 1)  # working pixel i covers input pixels k i .. k i + k - 1
 
     min_area = p.min_area_frac * w * h
     groups = _group_segments(segs, camera, p)
     step = max(p.evidence_step_px * 2, noise * 4)
-    hough = _hough_candidates(groups, camera, p, min_area, blurred, step)
-    contour, cut = _contour_candidates(blurred, p, min_area)
-    ev = _evidence(blurred, np.array([c.corners_px for c in contour]), p.evidence_step_px, step)
+    hough = _hough_candidates(groups, camera, p, min_area, blurred, step, k)
+    contour, cut = _contour_candidates(blurred, p, min_area / k**2, halve=k == 1)
+    for c in contour:
+        c.corners_px = c.corners_px * k + 0.5 * (k - 1)
+    for q in cut:
+        q.area_px *= k**2
+    ev = _evidence(blurred, np.array([c.corners_px for c in contour]), p.evidence_step_px, step, scale=k)
     for c, e in zip(contour, ev):
         c.evidence = float(e)
     cands = _dedupe(hough + contour)
     cands.sort(key=lambda c: -c.evidence)  # stable: Hough first among equals
-    diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs))
+    diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs), detect_scale=k)
     diag.update(n_line_groups=len(groups), n_candidates=len(cands), n_partial_regions=len(cut))
     return Detection(cands, cut, diag)
 
 
-def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24) -> np.ndarray:
+def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24, scale: int = 1) -> np.ndarray:
     """Least share, over the 4 sides, of ``n`` points along the side (its ends left out) where
     the grey level ``d_px`` outside exceeds that ``d_px`` inside by ``min_step``: the local
     contrast along each whole side, whatever lies beyond it (a thin light margin, then
     clutter). A cheap ranking of the candidates before the sub-pixel refinement; for
-    quadrilaterals ``(Q, 4, 2)`` (clockwise), one value each, from one ``cv2.remap`` call."""
+    quadrilaterals ``(Q, 4, 2)`` (clockwise), one value each, from one ``cv2.remap`` call.
+    ``img`` may be ``scale`` times smaller than the image of ``corners_px`` (``d_px`` is
+    ``img``'s)."""
     c = np.asarray(corners_px, dtype=np.float32).reshape(-1, 4, 2)
+    if scale != 1:
+        c = (c - 0.5 * (scale - 1)) / scale
     if len(c) == 0:
         return np.zeros(0)
     a, b = c, np.roll(c, -1, axis=1)
@@ -250,7 +270,7 @@ def _corner_cycles(N, C, X, T, ext, ang, p: DetectParams, px: float) -> np.ndarr
 
 
 def _hough_candidates(
-    groups: list[_Group], camera: Camera, p: DetectParams, min_area: float, blurred: np.ndarray, evidence_min_step: float
+    groups: list[_Group], camera: Camera, p: DetectParams, min_area: float, blurred: np.ndarray, evidence_min_step: float, scale: int = 1
 ) -> list[Candidate]:
     """Quadrilaterals from 4 line groups (2 pairs of 'opposite' lines), scored by segment coverage."""
     K = len(groups)
@@ -319,7 +339,7 @@ def _hough_candidates(
     ok &= convex_cw(uv, p.min_corner_angle_deg)
     uv, cover = uv[ok], np.min(cover[ok], axis=1)
     # the likeliest first: edge evidence along every whole side, then segment coverage
-    ev = _evidence(blurred, uv, p.evidence_step_px, evidence_min_step)
+    ev = _evidence(blurred, uv, p.evidence_step_px, evidence_min_step, scale=scale)
     order = np.lexsort((-cover, -ev))[: 4 * p.max_candidates]
     return [Candidate(uv[k].copy(), "hough", float(cover[k]), float(ev[k])) for k in order]
 
@@ -329,10 +349,13 @@ def _hough_candidates(
 # ---------------------------------------------------------------------------------------------
 
 
-def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
-    """Quadrilaterals from dark regions at a few thresholds (half resolution); also the dark
-    regions that look like a quadrilateral cut by the image border (cut regions)."""
-    small = cv2.resize(blurred, (blurred.shape[1] // 2, blurred.shape[0] // 2), interpolation=cv2.INTER_AREA)
+def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float, halve: bool = True):
+    """Quadrilaterals from dark regions at a few thresholds (at half the resolution of
+    ``blurred``, or at its own when ``halve`` is False: it is already smaller than the input);
+    also the dark regions that look like a quadrilateral cut by the image border (cut
+    regions). Corners and areas are in ``blurred``'s pixels."""
+    f = 2 if halve else 1
+    small = cv2.resize(blurred, (blurred.shape[1] // 2, blurred.shape[0] // 2), interpolation=cv2.INTER_AREA) if halve else blurred
     hs, ws = small.shape
     lo, hi = np.percentile(small[::2, ::2], [1, 99])
     if hi - lo < p.min_contrast_gray:
@@ -347,11 +370,11 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
         contours, _ = cv2.findContours(mask, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
         for cnt in contours:
-            area = cv2.contourArea(cnt) * 4
+            area = cv2.contourArea(cnt) * f * f
             if area < min_area:
                 continue
             hull = cv2.convexHull(cnt)
-            hull_area = cv2.contourArea(hull) * 4
+            hull_area = cv2.contourArea(hull) * f * f
             if hull_area <= 0 or area / hull_area < 0.8:
                 continue
             pts = cnt.reshape(-1, 2)
@@ -375,14 +398,14 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
                     m = np.zeros_like(mask)
                     cv2.drawContours(m, [cnt], -1, 255, -1)
                     m &= mask  # the region's own pixels: holes (a light board inside it) are not
-                    n_px = 4.0 * cv2.countNonZero(m)
+                    n_px = float(f * f * cv2.countNonZero(m))
                     if n_px / hull_area > 0.9:
                         cut.append(CutRegion(n_px, float(cv2.mean(small, m)[0])))
                 continue
             if approx is None or len(approx) != 4:
                 continue
-            uv = clockwise(approx.astype(float) * 2 + 0.5)  # half-res pixel i covers 2i, 2i + 1
-            if area > p.max_area_frac * 4 * hs * ws or not is_convex_cw(uv, p.min_corner_angle_deg):
+            uv = clockwise(approx.astype(float) * f + 0.5 * (f - 1))  # half-res pixel i covers 2i, 2i + 1
+            if area > p.max_area_frac * f * f * hs * ws or not is_convex_cw(uv, p.min_corner_angle_deg):
                 continue
             cands.append(Candidate(uv, "contour", area / hull_area))
     return cands, cut
