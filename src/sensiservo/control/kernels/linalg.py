@@ -156,30 +156,50 @@ def solve3(g00, g01, g02, g11, g12, g22, b0, b1, b2, max_cond):
 @_jit
 def _wrap(a):
     """Wrap to (-pi, pi] as ``features.wrap_angle``."""
-    w = (a + math.pi) % (2.0 * math.pi) - math.pi
+    t = a + math.pi
+    # for t in [0, 2 pi) the modulo is t itself, exactly: skip the floating-point remainder
+    # (a library call, the slowest operation of a step), which only the rare |a| > pi needs
+    w = (t - math.pi) if (t >= 0.0 and t < 2.0 * math.pi) else (t % (2.0 * math.pi) - math.pi)
     return math.pi if w == -math.pi else w
 
 
 @_jit
-def _limit(twist, max_t, max_r, per_axis):
-    """``limits.limit_step`` in place; returns the scale. ``per_axis``: each axis clipped to
-    its limit (the returned value is the smallest clipped/requested ratio); else one scale
-    for the whole step."""
-    scale = 1.0
+def _limit6(t0, t1, t2, t3, t4, t5, max_t, max_r, per_axis):
+    """``limits.limit_step`` of the twist ``(t0..t5)``: returns the limited twist and the scale.
+    ``per_axis``: each axis clipped to its limit (the scale is the smallest clipped/requested
+    ratio); else one scale for the whole step. Scalars in and out, so a caller's result row
+    needs no slice (see :func:`_limit`)."""
     if per_axis:
-        for i in range(6):
-            cap = max_t if i < 3 else max_r
-            a = abs(twist[i])
-            if a > cap:
-                scale = min(scale, cap / a)
-                twist[i] = cap if twist[i] > 0.0 else -cap
-        return scale
-    t = max(abs(twist[0]), abs(twist[1]), abs(twist[2]))
-    r = max(abs(twist[3]), abs(twist[4]), abs(twist[5]))
+        scale = 1.0
+        t0, scale = _clip(t0, max_t, scale)
+        t1, scale = _clip(t1, max_t, scale)
+        t2, scale = _clip(t2, max_t, scale)
+        t3, scale = _clip(t3, max_r, scale)
+        t4, scale = _clip(t4, max_r, scale)
+        t5, scale = _clip(t5, max_r, scale)
+        return t0, t1, t2, t3, t4, t5, scale
+    scale = 1.0
+    t = max(abs(t0), abs(t1), abs(t2))
+    r = max(abs(t3), abs(t4), abs(t5))
     if t > 0.0 and max_t / t < scale:
         scale = max_t / t
     if r > 0.0 and max_r / r < scale:
         scale = max_r / r
-    for i in range(6):
-        twist[i] *= scale
+    return t0 * scale, t1 * scale, t2 * scale, t3 * scale, t4 * scale, t5 * scale, scale
+
+
+@_jit
+def _clip(v, cap, scale):
+    """One axis of :func:`_limit6`'s per-axis rule: ``(clipped v, updated scale)``."""
+    a = abs(v)
+    if a > cap:
+        return (cap if v > 0.0 else -cap), min(scale, cap / a)
+    return v, scale
+
+
+@_jit
+def _limit(twist, max_t, max_r, per_axis):
+    """``limits.limit_step`` in place on ``twist (6,)``; returns the scale (:func:`_limit6`)."""
+    t0, t1, t2, t3, t4, t5, scale = _limit6(twist[0], twist[1], twist[2], twist[3], twist[4], twist[5], max_t, max_r, per_axis)
+    twist[0], twist[1], twist[2], twist[3], twist[4], twist[5] = t0, t1, t2, t3, t4, t5
     return scale

@@ -64,19 +64,36 @@ def _line_error(rho, theta, rho_d, theta_d, undirected, mu):
 
 
 @_jit
+def _angle_error_cs(c, s, dc, ds):
+    """``(sin, cos)`` of a line's directed angle error ``theta - theta*`` from the cosines and
+    sines of both angles (the difference formulas: no trigonometric call). A term of
+    :func:`_angle_mean`."""
+    return s * dc - c * ds, c * dc + s * ds
+
+
+@_jit
+def _circular_mean(ss, cc, m):
+    """The circular mean of ``m`` angles whose sines and cosines sum to ``ss``, ``cc``; 0 when
+    they cancel. The end of :func:`_angle_mean`."""
+    if math.sqrt(ss * ss + cc * cc) > 1e-12 * m:
+        return math.atan2(ss, cc)
+    return 0.0
+
+
+@_jit
 def _angle_mean(cs, dcs):
     """Circular mean of the directed angle errors of lines with angle cosines and sines ``cs``
     against desired ones ``dcs`` (``(m, 2)`` each): the error's sine and cosine come from the
     difference formulas, so no trigonometric call is made per line. NumPy twin:
-    ``features.circular_mean`` of ``wrap(theta - theta*)``."""
+    ``features.circular_mean`` of ``wrap(theta - theta*)``. (The compiled step sums the same
+    terms inline, while it computes ``cs``.)"""
     ss = 0.0
     cc = 0.0
     for j in range(cs.shape[0]):
-        ss += cs[j, 1] * dcs[j, 0] - cs[j, 0] * dcs[j, 1]  # sin(theta - theta*)
-        cc += cs[j, 0] * dcs[j, 0] + cs[j, 1] * dcs[j, 1]  # cos(theta - theta*)
-    if math.sqrt(ss * ss + cc * cc) > 1e-12 * cs.shape[0]:
-        return math.atan2(ss, cc)
-    return 0.0
+        es, ec = _angle_error_cs(cs[j, 0], cs[j, 1], dcs[j, 0], dcs[j, 1])
+        ss += es
+        cc += ec
+    return _circular_mean(ss, cc, cs.shape[0])
 
 
 @_jit
