@@ -17,18 +17,11 @@ try:  # numba is a core dependency; the fallback keeps a broken/missing install 
         # error_model="numpy": 1/0 is inf (as in the NumPy reference), not ZeroDivisionError.
         return numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")(f)
 
-    def _jit_inline(f):
-        # as _jit, and inlined into its callers by numba: the call costs no reference-count
-        # updates of the array arguments (numba increfs every array a compiled function takes)
-        return numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy", inline="always")(f)
-
 except ImportError:  # pragma: no cover - exercised by the SENSISERVO_NO_JIT=1 test
     JIT = False
 
     def _jit(f):
         return f
-
-    _jit_inline = _jit
 
 
 # Largest condition number of A solved here through A^T A: the Gram matrix squares it, so at
