@@ -282,6 +282,20 @@ def test_scalar_helpers_equal_their_numpy_twins(rng):
         assert d == pytest.approx(rho - x * np.cos(theta) - y * np.sin(theta), abs=1e-15)
 
 
+def test_wrap_equals_numpy_twin_bit_for_bit(rng):
+    """``_wrap`` (which skips the remainder inside (-pi, pi]) gives exactly
+    ``features.wrap_angle``'s value, at the boundaries and far outside them too."""
+    from sensiservo.features import wrap_angle
+
+    pi = np.pi
+    edges = [0.0, -0.0, pi, -pi, 2 * pi, -2 * pi, 3 * pi, -3 * pi, 1e-20, -1e-20, 1e3, -1e3]
+    edges += [np.nextafter(v, t) for v in (pi, -pi, 2 * pi, -2 * pi) for t in (-np.inf, np.inf)]
+    angles = np.concatenate([edges, rng.uniform(-4 * pi, 4 * pi, 2000), rng.uniform(-pi, pi, 2000)])
+    ours = np.array([kernels._wrap(a) for a in angles])
+    ref = wrap_angle(angles)
+    assert np.array_equal(ours, ref) and np.array_equal(np.signbit(ours), np.signbit(ref))
+
+
 def test_layout_views_and_pack():
     lay = kernels.PROPOSED
     out = np.arange(float(lay.size))
