@@ -14,8 +14,11 @@ compiled by numba when it is installed:
   (:func:`sym_eig`). A matrix whose condition exceeds ``max_cond`` (forming ``A^T A``
   squares it) is *not* solved here: the step reports ``STATUS_ILL`` and the caller takes the
   reference SVD path (``tests/test_kernels.py`` checks both paths agree where both apply);
-- the batched kernels loop the single-scene kernel over scenes, so one scene of a batch is
-  computed by exactly the code of a single step (bit-for-bit, tested).
+- one scene of a batch is computed by exactly the code of a single step (bit-for-bit,
+  tested): IBVS's batch loops the single-scene kernel; the proposed law's single step is its
+  batch kernel on a batch of one, whose scene loop indexes every array through the scene
+  (no per-scene slice, call or allocation: numba updates an array's reference count,
+  atomically, for each, and that was a third of the step).
 
 Without numba (or with ``SENSISERVO_NO_JIT=1``) the same functions run as plain Python:
 correct, slow; the laws then keep their NumPy reference path (:data:`JIT` tells which).

@@ -1,0 +1,93 @@
+"""The batched proposed step of this tree against the one of a git revision, and ViSP's IBVS
+step, timed alternately in one process (the machine may be shared: only interleaved timings
+compare), after checking that both kernels give bit-identical results.
+
+    python benchmarks/ab_batched.py --rev REV [--rounds 5]
+
+The revision's ``control/kernels`` package is extracted (``git archive``) into a temporary
+directory and imported as a separate package, compiled there. Each round times ViSP
+(``bench.visp_reference``), the old kernel on the scenes of ``bench.batched_steps`` (same
+seed, same timing rule: the median of 7 calls on 10,000 scenes), the new kernel through
+``bench.batched_steps()`` itself, and ViSP again. Prints one line per round and the medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import subprocess
+import sys
+import tarfile
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from sensiservo import bench
+from sensiservo.control import PartiallyDecoupledIBVS, kernels
+from sensiservo.sim import Envelope, ExactSensor
+
+ROOT = Path(__file__).resolve().parents[1]
+KERNELS = "src/sensiservo/control/kernels"
+
+
+def old_kernels(rev: str, where: Path):
+    """``control.kernels`` of ``rev`` as the package ``kernels_<rev>``."""
+    tar = where / "k.tar"
+    subprocess.run(["git", "-C", str(ROOT), "archive", "-o", str(tar), rev, KERNELS], check=True)
+    with tarfile.open(tar) as t:
+        t.extractall(where, filter="data")
+    name = "kernels_" + "".join(c if c.isalnum() else "_" for c in rev)
+    (where / KERNELS).rename(where / name)
+    sys.path.insert(0, str(where))
+    return importlib.import_module(name)
+
+
+def scenes(n_scenes: int = 10_000):
+    """The arguments of ``proposed_step_batch`` that ``bench.batched_steps`` builds."""
+    target, T_des, _, des, _ = bench._scene()
+    rng = np.random.default_rng(0)
+    sensor = ExactSensor()
+    views = []
+    while len(views) < 256:
+        T = Envelope().sample(rng, target, T_des)[1]
+        views.append((sensor.observe(target, T).features, target.corners_camera(T)[:, 2]))
+    pick = rng.integers(0, len(views), n_scenes)
+    P = np.stack([views[i][0].points for i in pick])
+    L = np.stack([views[i][0].oriented_lines for i in pick])
+    Zp = np.stack([views[i][1] for i in pick])
+    Pd, Ld, Ldcs, Sd = (np.ascontiguousarray(np.repeat(a[None], n_scenes, 0)) for a in (des.points, des.oriented_lines, des.oriented_line_cs, des.area_values()))
+    law = PartiallyDecoupledIBVS()
+    return P, L, Pd, Ld, Ldcs, Sd, Zp, Zp.copy(), law.areas_array(des.areas), law.kernel_params()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rev", required=True, help="git revision whose kernels are the 'old' ones")
+    ap.add_argument("--rounds", type=int, default=5)
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        old = old_kernels(a.rev, Path(d))
+        args = scenes()
+        N = args[0].shape[0]
+        o1, s1, o2, s2 = np.empty((N, kernels.PROPOSED.size)), np.empty((N, 1)), np.empty((N, kernels.PROPOSED.size)), np.empty((N, 1))
+        old.proposed_step_batch(*args, o1, s1)
+        kernels.proposed_step_batch(*args, o2, s2)
+        print(f"bit-identical results: {np.array_equal(o1, o2, equal_nan=True) and np.array_equal(s1, s2, equal_nan=True)}")
+        rows = []
+        for r in range(a.rounds):
+            v1 = bench.visp_reference()["visp_ibvs_step_us"]
+            t_old = 1e6 * bench._per_call(lambda: old.proposed_step_batch(*args, o1, s1), 1, 7) / N
+            t_new = bench.batched_steps()["batched_scene_step_us"]
+            v2 = bench.visp_reference()["visp_ibvs_step_us"]
+            rows.append((v1, v2, t_old, t_new))
+            print(f"round {r}: ViSP {v1:.2f} / {v2:.2f} us | old {t_old:.3f} | new {t_new:.3f} us per scene", flush=True)
+    x = np.array(rows)
+    v, om, nm = float(np.median(x[:, :2])), float(np.median(x[:, 2])), float(np.median(x[:, 3]))
+    print(f"medians: ViSP {v:.2f} us (range {x[:, :2].min():.2f}-{x[:, :2].max():.2f}); old {om:.3f} (range {x[:, 2].min():.3f}-{x[:, 2].max():.3f}), "
+          f"new {nm:.3f} (range {x[:, 3].min():.3f}-{x[:, 3].max():.3f}) us per scene; new/old speed {om / nm:.2f}x; "
+          f"ViSP's throughput: old {v / om:.1f}x, new {v / nm:.1f}x (new at ViSP's fastest: {x[:, :2].min() / nm:.1f}x)")
+
+
+if __name__ == "__main__":
+    main()
