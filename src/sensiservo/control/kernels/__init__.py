@@ -18,7 +18,7 @@ compiled by numba when it is installed:
   tested): IBVS's batch loops the single-scene kernel; the proposed law's single step is its
   batch kernel on a batch of one, whose scene loop indexes every array through the scene
   (no per-scene slice, call or allocation: numba updates an array's reference count,
-  atomically, for each, and that was a third of the step).
+  atomically, for each: with two small allocations, a quarter of the step).
 
 Without numba (or with ``SENSISERVO_NO_JIT=1``) the same functions run as plain Python:
 correct, slow; the laws then keep their NumPy reference path (:data:`JIT` tells which).

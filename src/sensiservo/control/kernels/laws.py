@@ -43,7 +43,7 @@ def proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, areas, prm, out, sw):
 
     The scenes are one loop in one function, and every array is indexed through the scene
     ``s`` rather than sliced to it: a slice, or an array handed to another compiled function,
-    costs two atomic reference-count updates (numba's), which were a fifth of a step. The
+    costs two atomic reference-count updates (numba's), which were about a sixth of a step. The
     scratch ``cs``, ``Ls`` is allocated once per batch; every Gram matrix is held in six
     scalars and solved by :func:`solve3`. A scene that cannot be solved here ``continue``s
     with its status set.
