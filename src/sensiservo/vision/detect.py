@@ -5,10 +5,11 @@ the target), before any sub-pixel work (docs/vision.md, steps 1-2).
    probabilistic Hough transform (``cv2.HoughLinesP``);
 2. **candidates**: (a) Hough segments are undistorted (``camera.normalize`` of their end
    points, so that the curved edges of a distorted image become straight), merged into lines
-   by orientation and position, and every 4 lines that pair into a convex quadrilateral are
-   scored by how much of each side the segments cover; (b) the dark regions of the image at a
-   few grey thresholds whose convex hull is a quadrilateral. Dark regions that touch the image
-   border are returned apart, as *cut regions* (a target partly out of view?);
+   by orientation and position; 4 lines close a quadrilateral when they form two roughly
+   opposite pairs that meet at plausible corners (a corner graph: ``_corner_cycles``) and
+   their segments cover enough of each side; (b) the dark regions of the image at a few grey
+   thresholds whose convex hull is a quadrilateral. Straight-sided dark regions that touch
+   the image border are returned apart, as *cut regions* (a target partly out of view?);
 3. **ranking**: the candidates are ordered by their edge evidence (``_evidence``: along every
    whole side, the share of points darker just inside than just outside), so that the few the
    refinement verifies are the likeliest.
@@ -16,7 +17,6 @@ the target), before any sub-pixel work (docs/vision.md, steps 1-2).
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import cv2
@@ -24,7 +24,7 @@ import numpy as np
 
 from .camera import Camera
 from .gray import noise_sigma
-from .quad import clockwise, is_convex_cw, poly_area
+from .quad import clockwise, convex_cw, is_convex_cw, poly_areas
 
 __all__ = ["DetectParams", "Candidate", "CutRegion", "Detection", "detect"]
 
@@ -34,7 +34,10 @@ class DetectParams:
     """Tuning of :func:`detect` (pixels refer to the input image)."""
 
     # edge detection
-    pre_blur_px: float = 1.0  # Gaussian sigma before Canny and thresholding
+    # an image with a side longer than this is searched k times smaller (k the least integer
+    # that brings it within; the candidates are refined at full resolution); None: never
+    max_detect_px: int | None = 900
+    pre_blur_px: float = 1.0  # Gaussian sigma before Canny and thresholding (of the searched image)
     canny_low: float | None = None  # None: automatic (from the estimated noise)
     canny_high: float | None = None
     canny_min_high: float = 40.0  # floor of the automatic high threshold (Sobel units)
@@ -42,9 +45,15 @@ class DetectParams:
     hough_threshold: int = 30
     hough_min_length_px: float = 30.0
     hough_max_gap_px: float = 6.0
-    max_line_groups: int = 32
+    max_line_groups: int = 256
+    corner_reach: float = 1.0  # a corner lies at most this x a group's covered extent beyond it
+    max_quads: int = 50_000  # quadrilaterals from the corner graph (the first found)
     min_side_coverage: float = 0.3  # least share of every side of a Hough quadrilateral its segments cover
     group_angle_deg: float = 2.0
+    # 4 lines pair into 2 "opposite" pairs: each pair at most this far from parallel (a
+    # rectangle tilted by 60 deg has opposite sides up to ~60 deg apart in the image)...
+    max_opposite_angle_deg: float = 60.0
+    min_adjacent_angle_deg: float = 30.0  # ... and every line this far from those of the other pair
     group_dist_px: float = 3.0
     # candidates
     min_area_frac: float = 0.003  # of the image area
@@ -83,50 +92,72 @@ class Detection:
 
 
 def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
-    """Candidate quadrilaterals of the grey uint8 image ``gray`` (the size of ``camera``)."""
+    """Candidate quadrilaterals of the grey uint8 image ``gray`` (the size of ``camera``).
+
+    An image larger than ``max_detect_px`` is searched ``k`` times smaller (area-averaged:
+    the candidates are approximate corners, refined at full resolution), with the pixel
+    thresholds scaled to match."""
     h, w = gray.shape
-    blurred = cv2.GaussianBlur(gray, (0, 0), p.pre_blur_px) if p.pre_blur_px > 0 else gray
-    noise = noise_sigma(gray)
+    k = max(1, int(np.ceil(max(h, w) / p.max_detect_px))) if p.max_detect_px else 1
+    work = cv2.resize(gray, (w // k, h // k), interpolation=cv2.INTER_AREA) if k > 1 else gray
+    blurred = cv2.GaussianBlur(work, (0, 0), p.pre_blur_px) if p.pre_blur_px > 0 else work
+    noise = noise_sigma(work)
     high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, 8.0 * noise)
     low = p.canny_low if p.canny_low is not None else 0.5 * high
     edges = cv2.Canny(blurred, low, high, L2gradient=True)
-    segs = cv2.HoughLinesP(edges, 1, np.pi / 360, p.hough_threshold, None, p.hough_min_length_px, p.hough_max_gap_px)
+    votes = max(10, int(round(p.hough_threshold / k)))
+    segs = cv2.HoughLinesP(edges, 1, np.pi / 360, votes, None, p.hough_min_length_px / k, p.hough_max_gap_px / k)
     segs = np.zeros((0, 4)) if segs is None else np.asarray(segs, dtype=float).reshape(-1, 4)
+    segs = segs * k + 0.5 * (k - 1)  # working pixel i covers input pixels k i .. k i + k - 1
 
     min_area = p.min_area_frac * w * h
     groups = _group_segments(segs, camera, p)
-    hough = _hough_candidates(groups, camera, p, min_area)
-    contour, cut = _contour_candidates(blurred, p, min_area)
-    cands = _dedupe(hough + contour)
     step = max(p.evidence_step_px * 2, noise * 4)
-    for c in cands:
-        c.evidence = _evidence(blurred, c.corners_px, p.evidence_step_px, step)
+    hough = _hough_candidates(groups, camera, p, min_area, blurred, step, k)
+    contour, cut = _contour_candidates(blurred, p, min_area / k**2, halve=k == 1)
+    for c in contour:
+        c.corners_px = c.corners_px * k + 0.5 * (k - 1)
+    for q in cut:
+        q.area_px *= k**2
+    ev = _evidence(blurred, np.array([c.corners_px for c in contour]), p.evidence_step_px, step, scale=k)
+    for c, e in zip(contour, ev):
+        c.evidence = float(e)
+    cands = _dedupe(hough + contour)
     cands.sort(key=lambda c: -c.evidence)  # stable: Hough first among equals
-    diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs))
+    diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs), detect_scale=k)
     diag.update(n_line_groups=len(groups), n_candidates=len(cands), n_partial_regions=len(cut))
     return Detection(cands, cut, diag)
 
 
-def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24) -> float:
+def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24, scale: int = 1) -> np.ndarray:
     """Least share, over the 4 sides, of ``n`` points along the side (its ends left out) where
     the grey level ``d_px`` outside exceeds that ``d_px`` inside by ``min_step``: the local
     contrast along each whole side, whatever lies beyond it (a thin light margin, then
-    clutter). A cheap ranking of the candidates before the sub-pixel refinement."""
-    c = np.asarray(corners_px, dtype=np.float32)
-    centre = c.mean(axis=0)
+    clutter). A cheap ranking of the candidates before the sub-pixel refinement; for
+    quadrilaterals ``(Q, 4, 2)`` (clockwise), one value each, from one ``cv2.remap`` call.
+    ``img`` may be ``scale`` times smaller than the image of ``corners_px`` (``d_px`` is
+    ``img``'s)."""
+    c = np.asarray(corners_px, dtype=np.float32).reshape(-1, 4, 2)
+    if scale != 1:
+        c = (c - 0.5 * (scale - 1)) / scale
+    if len(c) == 0:
+        return np.zeros(0)
+    a, b = c, np.roll(c, -1, axis=1)
+    t = b - a
+    t /= np.maximum(np.linalg.norm(t, axis=-1, keepdims=True), 1e-6)
+    out = np.stack([t[..., 1], -t[..., 0]], axis=-1)  # outward for a clockwise quad (y down)
     s = np.linspace(0.1, 0.9, n, dtype=np.float32)[:, None]
-    worst = 1.0
-    for j in range(4):
-        a, b = c[j], c[(j + 1) % 4]
-        t = (b - a) / max(float(np.linalg.norm(b - a)), 1e-6)
-        nrm = np.array([t[1], -t[0]], np.float32)
-        if nrm @ (centre - a) > 0:
-            nrm = -nrm
-        pts = a + s * (b - a)
-        xy = np.concatenate([pts + d_px * nrm, pts - d_px * nrm]).reshape(1, -1, 2)
-        v = cv2.remap(img, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float32).ravel()
-        worst = min(worst, float(np.mean(v[:n] - v[n:] >= min_step)))
-    return worst
+    pts = a[:, :, None, :] + s * (b - a)[:, :, None, :]  # (Q, 4, n, 2)
+    xy = np.stack([pts + d_px * out[:, :, None, :], pts - d_px * out[:, :, None, :]])  # outside, inside
+    flat = xy.reshape(1, -1, 2)
+    # cv2.remap takes at most 32767 columns: rows of that length
+    m = flat.shape[1]
+    cols = 16384
+    pad = (-m) % cols
+    grid = np.concatenate([flat, np.zeros((1, pad, 2), np.float32)], axis=1).reshape(-1, cols, 2)
+    v = cv2.remap(img, grid[..., 0], grid[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    v = v.reshape(-1)[:m].astype(np.float32).reshape(2, len(c), 4, n)
+    return np.min(np.mean(v[0] - v[1] >= min_step, axis=-1), axis=-1).astype(float)
 
 
 def _dedupe(cands: list[Candidate], tol_px: float = 4.0) -> list[Candidate]:
@@ -200,7 +231,47 @@ def _group_segments(segs: np.ndarray, camera: Camera, p: DetectParams) -> list[_
     return groups[: p.max_line_groups]
 
 
-def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min_area: float) -> list[Candidate]:
+def _corner_cycles(N, C, X, T, ext, ang, p: DetectParams, px: float) -> np.ndarray:
+    """Index quadruples ``(g1, g2, h1, h2)`` of line groups that close a quadrilateral: g1, g2
+    roughly opposite (``max_opposite_angle_deg``), h1, h2 too, and every g meets every h at a
+    plausible corner -- an intersection at most ``corner_reach`` times the covered extent of
+    each of the two groups (+ 10 px) beyond it. A corner graph instead of every 4 of the
+    longest lines: on a textured photograph the target's sides are rarely among the longest
+    groups, and random far intersections are no corners. ``px``: one pixel on the normalized
+    plane."""
+    K = len(N)
+    length = ext[:, 1] - ext[:, 0]
+    reach = p.corner_reach * length + 10.0 * px
+    with np.errstate(invalid="ignore"):
+        near = (T >= ext[:, 0, None] - reach[:, None]) & (T <= ext[:, 1, None] + reach[:, None])  # X[g, h] near g's segments
+        sane = np.all(np.isfinite(X), axis=-1) & np.all(np.abs(np.nan_to_num(X, nan=9.0)) <= 1.5, axis=-1)
+    A = near & near.T & sane & (ang > p.min_adjacent_angle_deg)
+    # opposite: nearly parallel, and apart (the distance of the middle of one's extent from the other)
+    mid = 0.5 * (ext[:, 0] + ext[:, 1])
+    Dd = np.column_stack([-N[:, 1], N[:, 0]])
+    M = N * C[:, None] + Dd * mid[:, None]  # middle points
+    dist = np.abs(M @ N.T - C[None, :])  # dist[g, h]: g's middle from h's line
+    O = (ang < p.max_opposite_angle_deg) & (np.minimum(dist, dist.T) > p.min_side_px * px)
+    np.fill_diagonal(O, False)
+    Ai = A.astype(np.int32)
+    pairs = np.argwhere(np.triu(O & ((Ai @ Ai) >= 2), 1))
+    out = []
+    for g1, g2 in pairs:
+        hs = np.flatnonzero(A[g1] & A[g2])
+        hs = hs[hs > g1]  # each quadrilateral once: g1 is its smallest index
+        if len(hs) < 2:
+            continue
+        i, j = np.nonzero(np.triu(O[np.ix_(hs, hs)], 1))
+        if len(i):
+            out.append(np.column_stack([np.full(len(i), g1), np.full(len(i), g2), hs[i], hs[j]]))
+        if sum(len(q) for q in out) >= p.max_quads:
+            break
+    return np.concatenate(out)[: p.max_quads] if out else np.zeros((0, 4), dtype=int)
+
+
+def _hough_candidates(
+    groups: list[_Group], camera: Camera, p: DetectParams, min_area: float, blurred: np.ndarray, evidence_min_step: float, scale: int = 1
+) -> list[Candidate]:
     """Quadrilaterals from 4 line groups (2 pairs of 'opposite' lines), scored by segment coverage."""
     K = len(groups)
     if K < 4:
@@ -218,6 +289,7 @@ def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min
     T = np.einsum("ghk,gk->gh", X, D)  # position of X[g, h] along g
     # coverage: cumulative covered length of each group's segments along its line
     cov_at = np.zeros((K, K))
+    ext = np.empty((K, 2))  # the covered extent of each group along its line
     for g, grp in enumerate(groups):
         iv = np.array([sorted((a @ D[g], b @ D[g])) for a, b in grp.pts])
         iv = iv[np.argsort(iv[:, 0])]
@@ -228,6 +300,7 @@ def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min
             else:
                 merged.append([lo, hi])
         m = np.array(merged)
+        ext[g] = m[0, 0], m[-1, 1]
         bp = m.reshape(-1)  # breakpoints lo0 hi0 lo1 hi1 ...
         cum = np.concatenate([[0.0], np.cumsum(m[:, 1] - m[:, 0])])
         vals = np.empty(len(bp))
@@ -237,15 +310,7 @@ def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min
         ok = np.isfinite(t)
         cov_at[g, ok] = np.interp(t[ok], bp, vals)
     ang = np.degrees(np.arccos(np.clip(np.abs(N @ N.T), 0, 1)))  # angle between lines, 0-90
-
-    combos = np.array(list(itertools.combinations(range(K), 4)))
-    quads = np.concatenate([combos[:, [0, 1, 2, 3]], combos[:, [0, 2, 1, 3]], combos[:, [0, 3, 1, 2]]])
-    a1, a2, b1, b2 = quads.T
-    ok = (ang[a1, a2] < 45) & (ang[b1, b2] < 45)
-    for u in (a1, a2):
-        for v in (b1, b2):
-            ok &= ang[u, v] > 30
-    quads = quads[ok]
+    quads = _corner_cycles(N, C, X, T, ext, ang, p, 1.0 / (0.5 * (camera.fx + camera.fy)))
     if len(quads) == 0:
         return []
     a1, a2, b1, b2 = quads.T
@@ -260,22 +325,23 @@ def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min
         L = np.abs(T[g, h1] - T[g, h2])
         cover[:, k] = np.abs(cov_at[g, h1] - cov_at[g, h2]) / np.maximum(L, 1e-12)
     keep = np.min(cover, axis=1) >= p.min_side_coverage
+    keep &= np.all(np.abs(P) <= 1.5, axis=(1, 2))  # far outside any sane field of view
     P, cover = P[keep], cover[keep]
-    out: list[Candidate] = []
-    for k in np.argsort(-np.min(cover, axis=1))[: 4 * p.max_candidates]:
-        xy = P[k]
-        if np.any(np.abs(xy) > 1.5):  # far outside any sane field of view
-            continue
-        uv = clockwise(camera.project(xy))
-        area = poly_area(uv)
-        if not (min_area <= area <= p.max_area_frac * camera.width * camera.height):
-            continue
-        if np.min(np.linalg.norm(np.roll(uv, -1, axis=0) - uv, axis=1)) < p.min_side_px:
-            continue
-        if not is_convex_cw(uv, p.min_corner_angle_deg):
-            continue
-        out.append(Candidate(uv, "hough", float(np.min(cover[k]))))
-    return out
+    if len(P) == 0:
+        return []
+    uv = camera.project(P.reshape(-1, 2)).reshape(-1, 4, 2)
+    area = poly_areas(uv)
+    uv = np.where((area < 0)[:, None, None], uv[:, ::-1], uv)  # clockwise
+    area = np.abs(area)
+    sides = np.linalg.norm(np.roll(uv, -1, axis=1) - uv, axis=2)
+    ok = (area >= min_area) & (area <= p.max_area_frac * camera.width * camera.height)
+    ok &= np.min(sides, axis=1) >= p.min_side_px
+    ok &= convex_cw(uv, p.min_corner_angle_deg)
+    uv, cover = uv[ok], np.min(cover[ok], axis=1)
+    # the likeliest first: edge evidence along every whole side, then segment coverage
+    ev = _evidence(blurred, uv, p.evidence_step_px, evidence_min_step, scale=scale)
+    order = np.lexsort((-cover, -ev))[: 4 * p.max_candidates]
+    return [Candidate(uv[k].copy(), "hough", float(cover[k]), float(ev[k])) for k in order]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -283,10 +349,13 @@ def _hough_candidates(groups: list[_Group], camera: Camera, p: DetectParams, min
 # ---------------------------------------------------------------------------------------------
 
 
-def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
-    """Quadrilaterals from dark regions at a few thresholds (half resolution); also the dark
-    regions that look like a quadrilateral cut by the image border (cut regions)."""
-    small = cv2.resize(blurred, (blurred.shape[1] // 2, blurred.shape[0] // 2), interpolation=cv2.INTER_AREA)
+def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float, halve: bool = True):
+    """Quadrilaterals from dark regions at a few thresholds (at half the resolution of
+    ``blurred``, or at its own when ``halve`` is False: it is already smaller than the input);
+    also the dark regions that look like a quadrilateral cut by the image border (cut
+    regions). Corners and areas are in ``blurred``'s pixels."""
+    f = 2 if halve else 1
+    small = cv2.resize(blurred, (blurred.shape[1] // 2, blurred.shape[0] // 2), interpolation=cv2.INTER_AREA) if halve else blurred
     hs, ws = small.shape
     lo, hi = np.percentile(small[::2, ::2], [1, 99])
     if hi - lo < p.min_contrast_gray:
@@ -301,11 +370,11 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
         contours, _ = cv2.findContours(mask, cv2.RETR_LIST, cv2.CHAIN_APPROX_SIMPLE)
         for cnt in contours:
-            area = cv2.contourArea(cnt) * 4
+            area = cv2.contourArea(cnt) * f * f
             if area < min_area:
                 continue
             hull = cv2.convexHull(cnt)
-            hull_area = cv2.contourArea(hull) * 4
+            hull_area = cv2.contourArea(hull) * f * f
             if hull_area <= 0 or area / hull_area < 0.8:
                 continue
             pts = cnt.reshape(-1, 2)
@@ -318,16 +387,25 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float):
                     approx = a
                     break
             if touches:
-                a = cv2.approxPolyDP(hull, 0.02 * peri, True)
-                if len(a) <= 6 and area / hull_area > 0.9:
+                # a quadrilateral cut by the border has at most 6 straight sides (its own and the
+                # border's): the contour itself, not its hull, within 1 % of its perimeter (a disc
+                # or a blob needs more)
+                a = cv2.approxPolyDP(cnt, 0.01 * cv2.arcLength(cnt, True), True).reshape(-1, 2)
+                # ... with a corner in the image (a dark background round the whole scene, its
+                # contour all along the border, is no cut-off target)
+                inner = (a[:, 0] > 2) & (a[:, 1] > 2) & (a[:, 0] < ws - 3) & (a[:, 1] < hs - 3)
+                if len(a) <= 6 and inner.any() and area / hull_area > 0.9:
                     m = np.zeros_like(mask)
                     cv2.drawContours(m, [cnt], -1, 255, -1)
-                    cut.append(CutRegion(area, float(cv2.mean(small, m)[0])))
+                    m &= mask  # the region's own pixels: holes (a light board inside it) are not
+                    n_px = float(f * f * cv2.countNonZero(m))
+                    if n_px / hull_area > 0.9:
+                        cut.append(CutRegion(n_px, float(cv2.mean(small, m)[0])))
                 continue
             if approx is None or len(approx) != 4:
                 continue
-            uv = clockwise(approx.astype(float) * 2 + 0.5)  # half-res pixel i covers 2i, 2i + 1
-            if area > p.max_area_frac * 4 * hs * ws or not is_convex_cw(uv, p.min_corner_angle_deg):
+            uv = clockwise(approx.astype(float) * f + 0.5 * (f - 1))  # half-res pixel i covers 2i, 2i + 1
+            if area > p.max_area_frac * f * f * hs * ws or not is_convex_cw(uv, p.min_corner_angle_deg):
                 continue
             cands.append(Candidate(uv, "contour", area / hull_area))
     return cands, cut

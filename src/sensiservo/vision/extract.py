@@ -23,6 +23,7 @@ found, is partly out of view, or the result is inconsistent, ``found`` is False 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -32,7 +33,7 @@ from ..features import RECTANGLE_AREAS, FeatureSet
 from .camera import Camera
 from .detect import Candidate, DetectParams, detect
 from .gray import to_gray
-from .identity import IdentityParams, aspect_mismatch, cut_off_target, label_shift, rank
+from .identity import IdentityParams, aspect_mismatch, cut_off_target, dark_share, frames_around, label_shift, rank
 from .overlay import draw_overlay
 from .quad import poly_area
 from .refine import Refined, RefineParams, refine
@@ -54,7 +55,7 @@ __all__ = [
 _STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams}
 # the extractor's edges are tested by their local contrast (a side of a real target is often
 # bordered by a thin light margin and then dark clutter: ``RefineParams.local_contrast_px``)
-_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0)}
+_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.15, max_rms_px=1.5)}
 
 
 @dataclass(frozen=True, init=False)
@@ -145,7 +146,9 @@ def extract(
     # verification (coarse) of every candidate, then full refinement of the best
     gray_f = gray.astype(np.float32)
     cut_quads = 0
-    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2)
+    # the coarse check of every candidate leaves the light-strip test to the full refinement of
+    # the chosen one (which falls back to the next candidate when it fails)
+    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2, max_strip_share=None)
     verified: list[tuple[Candidate, Refined]] = []
     rejected: list[str] = []
     for c in cands[: p.detect.max_candidates * 2]:
@@ -162,7 +165,14 @@ def extract(
             rejected.append(r.why)
     diag["n_verified"] = len(verified)
 
-    order = rank([r.corners_xy for _, r in verified], camera, previous, ip, [float(np.min(r.support)) for _, r in verified])
+    if previous is None:
+        # a quadrilateral round a clearly darker verified one is its frame (a grey card on a
+        # white wall, a box's light face): the darker one inside is the target
+        frames = frames_around([camera.project(r.corners_xy) for _, r in verified], [r.inside_gray for _, r in verified], [r.outside_gray for _, r in verified])
+        verified = [v for k, v in enumerate(verified) if k not in frames]
+    # the ranking weight: the edge evidence, and how much of the inside is dark
+    weights = [r.edge_weight() * dark_share(gray_f, camera.project(r.corners_xy), r.inside_gray, r.outside_gray) for _, r in verified]
+    order = rank([r.corners_xy for _, r in verified], camera, previous, ip, weights)
     if previous is not None and verified and not order:
         if cut or cut_quads:
             return _fail("partly_out_of_view: no candidate near the previous features, a dark region touches the border", diag, t_start)
@@ -239,7 +249,8 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
         return _fail("lost: non-finite guess", diag, t_start)
     if not np.all(camera.in_image(guess, margin)):
         return _fail("lost: the guessed corners are not all in the image", diag, t_start)
-    r = local_search(gray.astype(np.float32), camera, guess, p.refine, p.track)
+    # tracking knows which quadrilateral is the target (the prediction): no light-strip test
+    r = local_search(gray.astype(np.float32), camera, guess, _tracking_refine(p.refine), p.track)
     if not r.ok:
         return _fail(f"lost: {r.why}", diag, t_start)
     corners_px = camera.project(r.corners_xy)
@@ -247,6 +258,11 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
         return _fail("partly_out_of_view: a tracked corner is outside the image or at its border", diag, t_start)
     labels = FeatureSet.from_corners(camera.normalize(guess), areas=RECTANGLE_AREAS)  # A-D as guessed
     return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
+
+
+@functools.lru_cache(maxsize=8)
+def _tracking_refine(rp: RefineParams) -> RefineParams:
+    return dataclasses.replace(rp, max_strip_share=None)
 
 
 def to_json_dict(extraction: Extraction) -> dict:

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-__all__ = ["poly_area", "is_convex_cw", "clockwise", "aspect"]
+__all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "aspect"]
 
 
 # Scalar Python on the corners: for 4 points it is ~20x faster than the same formulas as
@@ -31,6 +31,13 @@ def poly_area(c: np.ndarray) -> float:
         (x0, y0), (x1, y1) = pts[i], pts[(i + 1) % n]
         acc += x0 * y1 - x1 * y0
     return 0.5 * acc
+
+
+def poly_areas(c: np.ndarray) -> np.ndarray:
+    """Signed areas of quadrilaterals ``(..., 4, 2)`` (positive = clockwise in the image):
+    :func:`poly_area` vectorised over many (the Hough candidates), NumPy twin of it."""
+    x, y = c[..., 0], c[..., 1]
+    return 0.5 * np.sum(x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y, axis=-1)
 
 
 def is_convex_cw(c: np.ndarray, min_angle_deg: float) -> bool:
@@ -53,6 +60,21 @@ def is_convex_cw(c: np.ndarray, min_angle_deg: float) -> bool:
         if not (ang >= min_angle_deg and ang <= 180 - min_angle_deg):
             return False
     return True
+
+
+def convex_cw(c: np.ndarray, min_angle_deg: float) -> np.ndarray:
+    """:func:`is_convex_cw` of quadrilaterals ``(..., 4, 2)``, as a boolean array (its NumPy
+    twin, vectorised over many)."""
+    e = np.roll(c, -1, axis=-2) - c
+    e1 = np.roll(e, -1, axis=-2)
+    cross = e[..., 0] * e1[..., 1] - e[..., 1] * e1[..., 0]
+    n = np.linalg.norm(e, axis=-1)
+    ok = np.all(cross > 0, axis=-1) & np.all(n > 0, axis=-1)
+    # interior angle at vertex i+1 between -e_i and e_{i+1}
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cosang = np.sum(-e * e1, axis=-1) / (n * np.roll(n, -1, axis=-1))
+    ang = np.degrees(np.arccos(np.clip(np.nan_to_num(cosang, nan=1.0), -1, 1)))
+    return ok & np.all((ang >= min_angle_deg) & (ang <= 180 - min_angle_deg), axis=-1)
 
 
 def clockwise(c: np.ndarray) -> np.ndarray:

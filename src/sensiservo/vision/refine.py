@@ -33,7 +33,8 @@ class RefineParams:
     centroid_halfwidth_px: float = 4.0  # window of the derivative centroid around its peak
     corner_margin_px: float = 12.0  # no profiles this close to a corner (the other edge)...
     corner_margin_frac: float = 0.05  # ... or this fraction of the side, whichever is larger
-    sample_step_px: float = 1.0  # profile spacing along a side
+    sample_step_px: float = 1.0  # profile spacing along a side...
+    min_profiles: int = 24  # ... or less, down to 1 px, so that a side has this many
     refine_iterations: int = 2  # passes, each resampling around the new lines
     min_side_px: float = 25.0
     min_corner_angle_deg: float = 25.0
@@ -46,8 +47,24 @@ class RefineParams:
     # outside the edge minus the mean within L px inside, so that a side bordered by a thin
     # light margin and then dark clutter (a box's edge on a dark ground) still shows its edge.
     local_contrast_px: float | None = None
+    # Which step on a profile is the edge. "rising": the strongest dark-to-bright step (the
+    # target dark inside, bright outside). "either": that, or where a profile has none, its
+    # strongest bright-to-dark step, so that a side whose outside changes along it (a box's
+    # edge against a street scene: brighter here, darker there) keeps its edge points.
+    edge_model: str = "rising"
+    # with edge_model "either": least share of the supported profiles, over all 4 sides, whose
+    # step rises outward (the quadrilateral is darker inside than around it)
+    min_dark_share: float = 0.0
+    # None, or the largest share of a side's profiles that may show a dark-to-bright step
+    # (outward) at one depth 4-40 px inside it: a quadrilateral whose side is the far edge of a
+    # light strip (a box's margin around the target) shows the target's own edge there
+    max_strip_share: float | None = None
 
     def __post_init__(self) -> None:
+        if self.edge_model not in ("rising", "either"):
+            raise ValueError(f"RefineParams.edge_model must be 'rising' or 'either', not {self.edge_model!r}")
+        if not (0 <= self.min_dark_share <= 1):
+            raise ValueError("RefineParams.min_dark_share must lie in [0, 1]")
         if self.centroid_halfwidth_px <= 0 or self.profile_halfwidth_px < self.centroid_halfwidth_px + 1:
             raise ValueError("RefineParams: need 0 < centroid_halfwidth_px <= profile_halfwidth_px - 1")
         if not (0 < self.min_support <= 1):
@@ -74,6 +91,17 @@ class Refined:
     n_points: np.ndarray | None = None
     inside_gray: float = np.nan  # median grey level just inside / outside the edges
     outside_gray: float = np.nan
+    dark_share: np.ndarray | None = None  # (4,) per edge, share of the supported profiles whose step rises outward
+
+    def edge_weight(self, falling: float = 0.5) -> float:
+        """The least, over the 4 edges, of the edge support with the points where the edge
+        falls outward (the outside darker: ``RefineParams.edge_model`` "either") counted
+        ``falling`` times: a quadrilateral whose side is a bright strip's far edge ranks below
+        the dark one inside it."""
+        if self.support is None:
+            return 0.0
+        rise = np.ones(4) if self.dark_share is None else self.dark_share
+        return float(np.min(self.support * (rise + falling * (1 - rise))))
 
 
 def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: RefineParams, ransac: bool = True) -> Refined:
@@ -100,6 +128,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     rms = np.zeros(4)
     npts = np.zeros(4, dtype=int)
     lv_in, lv_out = np.zeros(4), np.zeros(4)
+    rising = np.zeros(4)
     for it in range(p.refine_iterations):
         corners = intersections(normals, offsets)
         if corners is None:
@@ -114,14 +143,17 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             L = math.sqrt(du * du + dv * dv)
             if L < p.min_side_px:
                 return Refined(False, "side too short")
-            m = max(p.corner_margin_px, p.corner_margin_frac * L)
-            ns = int((L - 2 * m) / p.sample_step_px)
+            # (on a short side at most a fifth of it, so that a 40 px side keeps 24 px of profiles)
+            m = max(min(p.corner_margin_px, 0.2 * L), p.corner_margin_frac * L)
+            # a coarse step still leaves ``min_profiles`` on a short side (or all there are at 1 px)
+            step = max(min(p.sample_step_px, (L - 2 * m) / p.min_profiles), min(1.0, p.sample_step_px))
+            ns = int((L - 2 * m) / step)
             if ns < 8:
                 return Refined(False, "side too short")
-            s = (m + p.sample_step_px * (np.arange(ns) + 0.5)) / L
+            s = (m + step * (np.arange(ns) + 0.5)) / L
             s = s[s < 1 - m / L]
             uv, nv = _side_profiles(camera, a, b, normals[j], 1.0 / f, s)
-            e, con, valid, lvl = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px)
+            e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px, p.edge_model)
             good, epts = _edge_points(camera, uv, nv, e, valid, W - R)
             if len(epts) < max(8, 0.3 * len(s)):
                 return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
@@ -135,12 +167,13 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             lv_in[j], lv_out[j] = _median(lvl[0][good]), _median(lvl[1][good])
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
             npts[j] = int(inl.sum())
+            rising[j] = float(np.mean(sgn[good] > 0))
         normals, offsets = new_n, new_c
     corners = intersections(normals, offsets)
     if corners is None:
         return Refined(False, "parallel edges")
     uv_c = _project(camera, corners)
-    r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)))
+    r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)), rising)
     if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
         r.ok, r.why = False, "not a convex quadrilateral"
     elif np.any(support < p.min_support):
@@ -149,7 +182,64 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
         r.ok, r.why = False, f"edge contrast {np.round(contrast, 1).tolist()} < {p.min_contrast_gray}"
     elif np.any(rms > p.max_rms_px):
         r.ok, r.why = False, f"edge residual rms {np.round(rms, 2).tolist()} px > {p.max_rms_px}"
+    elif p.max_strip_share is not None and (strip := _inner_step(gray_f, uv_c, p))[1] > p.max_strip_share:
+        r.ok, r.why = False, f"edge {strip[0]} is the far side of a light strip ({strip[1]:.0%} of it shows an edge {strip[2]:.0f} px inside)"
+    elif np.any(rising < p.min_dark_share):
+        r.ok, r.why = False, f"edge not darker inside: share of edge points rising outward {np.round(rising, 2).tolist()} < {p.min_dark_share}"
     return r
+
+
+def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, n: int = 24) -> tuple[int, float, float]:
+    """``(side, share, depth_px)``: the side of the quadrilateral ``uv_c`` (px, clockwise)
+    with the most profiles, of ``n`` along it, that show a dark-to-bright step (outward) from 4 px
+    inside it to 45 % of the quadrilateral's inner extent, on one straight line (within
+    +/- 2 px of a line fitted to them): the inner edge of a light strip, when the side is the strip's
+    far edge. A lit interior (a gradient) or marks inside the target (at scattered depths, on
+    a few profiles) show none."""
+    c = np.asarray(uv_c, dtype=np.float64)
+    s = np.linspace(0.1, 0.9, n)[:, None]
+    R = p.centroid_halfwidth_px
+    best = (0, 0.0, 0.0)
+    for j in range(4):
+        a, b = c[j], c[(j + 1) % 4]
+        t = (b - a) / np.linalg.norm(b - a)
+        nin = np.array([-t[1], t[0]])  # inward for a clockwise quad (y down)
+        extent = float(np.max((c - a) @ nin))
+        lo, hi = 4.0, 0.45 * extent  # the profiles end 4 px inside the side: its own step is no strip
+        if hi <= lo + 2:
+            continue
+        mid = 0.5 * (lo + hi)
+        pts = a + s * (b - a)
+        e, _, valid, (lv_lo, lv_hi), _ = _edge_offsets(gray_f, pts + mid * nin, -np.tile(nin, (n, 1)), 0.5 * (hi - lo), R, p.min_contrast_gray, p.local_contrast_px)
+        ok = valid & (np.abs(e) <= 0.5 * (hi - lo) - R)
+        # a strip stays bright from its inner edge out to the side (a quarter, half and three
+        # quarters of the way there, the level is nearer the bright one); a light mark (a dot,
+        # a letter) is dark again beyond it
+        depth = mid - e
+        fr = np.array([0.25, 0.5, 0.75])
+        way = (pts[:, None, :] + (fr[None, :, None] * depth[:, None, None]) * nin).astype(np.float32).reshape(1, -1, 2)
+        lv_way = cv2.remap(gray_f, way[..., 0], way[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(n, 3)
+        ok &= (depth > 2 * R) & np.all(lv_way > 0.5 * (lv_lo + lv_hi)[:, None], axis=1)
+        if ok.sum() < 3:
+            continue
+        # the strip's inner edge is a straight line, not parallel under perspective: depth
+        # linear along the side, fitted to the points near the median depth (marks are
+        # outliers), then again to those near that fit
+        x, y = s[ok, 0], e[ok]
+        fit = np.array([0.0, float(np.median(y))])
+        for tol in (6.0, 2.0):
+            near = np.abs(np.polyval(fit, x) - y) <= tol
+            if near.sum() < 2:
+                break
+            fit = np.polyfit(x[near], y[near], 1)
+        on = ok & (np.abs(np.polyval(fit, s[:, 0]) - e) <= 2.0)
+        # its longest unbroken run: a strip's edge is one stretch; marks in a row (dots
+        # parallel to the side) are several short ones
+        runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]]))))[::2]
+        share = float(runs.max() / n) if len(runs) else 0.0
+        if share > best[1]:
+            best = (j, share, mid - float(np.polyval(fit, 0.5)))
+    return best
 
 
 def _side_profiles(camera: Camera, a: np.ndarray, b: np.ndarray, n: np.ndarray, step: float, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -257,13 +347,14 @@ def _profiles(gray_f, uv, nv, W):
     return prof, tm, dt, inside
 
 
-def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None):
+def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None, model="rising"):
     """Sub-pixel edge position along each normal profile (px from ``uv``, positive outward),
-    the profile's contrast (``RefineParams.local_contrast_px``), whether it shows the edge, and
-    the mean grey levels inside / outside: the profiles sampled by ``cv2.remap``, analysed by
-    ``kernels.profile_edges`` when numba is there, else by :func:`_edge_offsets_reference`."""
+    the profile's contrast (``RefineParams.local_contrast_px``), whether it shows the edge, the
+    mean grey levels inside / outside, and the sign of the step taken (+1 rising outward, -1
+    falling; ``RefineParams.edge_model``): the profiles sampled by ``cv2.remap``, analysed by
+    ``kernels.profile_edges`` when numba is there, else by :func:`_analyse_profiles`."""
     if not kernels.JIT:
-        return _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px)
+        return _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px, model)
     t, tm = _profile_grid(float(W))
     n, m = len(uv), len(t)
     X, Y = np.empty((n, m), np.float32), np.empty((n, m), np.float32)
@@ -271,6 +362,35 @@ def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None):
     h, w = gray_f.shape
     kernels.profile_maps(uv.astype(np.float32), nv.astype(np.float32), t, X, Y, inside, w, h)
     prof = cv2.remap(gray_f, X, Y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return _steps(_rising_steps, prof, tm, inside, R, min_contrast, local_px, model)
+
+
+def _steps(analyse, prof, tm, inside, R, min_contrast, local_px, model):
+    """The edge of each profile by ``model`` (``RefineParams.edge_model``), with ``analyse``
+    (:func:`_rising_steps` or its reference :func:`_analyse_profiles`) finding the strongest
+    dark-to-bright step: ``e, con, valid, (lo, hi), sign``."""
+    e, con, valid, (lo, hi) = analyse(prof, tm, inside, R, min_contrast, local_px)
+    sgn = np.ones(len(prof), np.float32)
+    if model == "either":
+        # where no dark-to-bright step shows, the strongest bright-to-dark one is the edge
+        # (the outside is darker there); a rising step is preferred, so a thin light margin's
+        # far side (falling, further out) is never taken where the target's own step shows
+        rest = np.flatnonzero(~valid & inside)  # only these need the second look
+        if len(rest):
+            e2, con2, valid2, (lo2, hi2) = analyse(np.ascontiguousarray(-prof[rest]), tm, inside[rest], R, min_contrast, local_px)
+            use = rest[valid2]
+            e[use], con[use], valid[use] = e2[valid2], con2[valid2], True
+            lo[use], hi[use] = -lo2[valid2], -hi2[valid2]
+            sgn[use] = -1.0
+    return e, con, valid, (lo, hi), sgn
+
+
+def _rising_steps(prof, tm, inside, R, min_contrast, local_px):
+    """The strongest dark-to-bright step of each profile (``kernels.profile_edges``, or its
+    reference :func:`_analyse_profiles`)."""
+    if not kernels.JIT:
+        return _reference_steps(prof, tm, inside, R, min_contrast, local_px)
+    n = len(prof)
     e, con, lo, hi = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     valid = np.empty(n, dtype=np.bool_)
     kernels.profile_edges(prof, inside, tm, _DT, float(R), float(min_contrast), -1.0 if local_px is None else float(local_px), e, con, valid, lo, hi)
@@ -290,15 +410,22 @@ def _profile_grid(W: float) -> tuple[np.ndarray, np.ndarray]:
     return t, tm
 
 
-def _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px=None):
-    """:func:`_edge_offsets` in NumPy and OpenCV (the reference of ``kernels.profile_edges``)."""
+def _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px=None, model="rising"):
+    """:func:`_edge_offsets` in NumPy and OpenCV only (the reference of the kernels)."""
     if gray_f.dtype != np.float32:
         gray_f = gray_f.astype(np.float32)
-    prof, tm, dt, inside = _profiles(gray_f, uv, nv, W)
-    return _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px)
+    prof, tm, _, inside = _profiles(gray_f, uv, nv, W)
+    return _steps(_reference_steps, prof, tm, inside, R, min_contrast, local_px, model)
+
+
+def _reference_steps(prof, tm, inside, R, min_contrast, local_px):
+    return _analyse_profiles(prof, tm, _DT, inside, R, min_contrast, local_px)
 
 
 def _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px):
+    """The strongest dark-to-bright step of each profile: its sub-pixel position (centroid of
+    the derivative within +/- ``R`` of its peak), contrast, whether it is an edge (and the
+    profile wholly in the image), and the mean levels before / after it."""
     d = np.diff(prof, axis=1) / np.float32(dt)  # derivative at the mid points
     k = np.argmax(d, axis=1)
     e = tm[k]
@@ -338,7 +465,7 @@ def _robust_line(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bo
     if not kernels.JIT:
         return _robust_line_reference(pts, n0, c0, f, first)
     m = len(pts)
-    hi, hj = _hypotheses(m) if (first and m >= 16) else _NO_HYPOTHESES
+    hi, hj = _hypotheses(m) if (first and m >= 8) else _NO_HYPOTHESES
     n, r, inl = np.empty(2), np.empty(m), np.empty(m, dtype=np.bool_)
     c = kernels.robust_line(np.ascontiguousarray(pts, dtype=float), float(n0[0]), float(n0[1]), float(c0), float(f), hi, hj, 1.5 if first else 2.5, n, r, inl)
     if np.isnan(c):
@@ -352,7 +479,11 @@ _NO_HYPOTHESES = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
 @functools.lru_cache(maxsize=1024)
 def _hypotheses(m: int) -> tuple[np.ndarray, np.ndarray]:
     """The RANSAC pairs of :func:`_robust_line` for ``m`` points: 64 from the first and last
-    thirds, from a generator seeded with 0 (so, cached by ``m``)."""
+    thirds, from a generator seeded with 0 (so, cached by ``m``); below 16 points (a short
+    side), every pair of the first and last halves."""
+    if m < 16:
+        i, j = np.meshgrid(np.arange(m // 2), np.arange(m - m // 2, m), indexing="ij")
+        return i.ravel().astype(np.int64), j.ravel().astype(np.int64)
     g = np.random.default_rng(0)
     i = g.integers(0, m // 3, 64)
     j = g.integers(m - m // 3, m, 64)
@@ -362,11 +493,8 @@ def _hypotheses(m: int) -> tuple[np.ndarray, np.ndarray]:
 def _robust_line_reference(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool):
     """:func:`_robust_line` in NumPy (the reference of ``kernels.robust_line``)."""
     n, c = n0, c0
-    if first and len(pts) >= 16:
-        g = np.random.default_rng(0)
-        m = len(pts)
-        i = g.integers(0, m // 3, 64)
-        j = g.integers(m - m // 3, m, 64)
+    if first and len(pts) >= 8:
+        i, j = _hypotheses(len(pts))
         d = pts[j] - pts[i]
         nn = np.column_stack([d[:, 1], -d[:, 0]])
         nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-15)
