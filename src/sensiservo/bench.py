@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["KEYS", "measure", "machine", "law_steps", "batched_steps", "vision_and_render", "feature_loops", "campaign_time", "campaign_rate", "visp_binary", "visp_reference", "mvtb_reference"]
+__all__ = ["KEYS", "measure", "machine", "law_steps", "batched_steps", "vision_and_render", "feature_loops", "campaign_time", "campaign_rate", "visp_binary", "visp_reference", "paired_steps", "mvtb_reference"]
 
 KEYS = (
     "proposed_step_us",
@@ -354,19 +354,39 @@ def visp_reference(calls: int = 2000, repeats: int = 9, scene: np.ndarray | None
     return {"visp_ibvs_step_us": float(out["visp_ibvs_step_us"]), "visp_version": out["visp_version"], "visp_velocity": out["velocity"]}
 
 
+def paired_steps(rounds: int = 5, calls: int = 2000) -> dict:
+    """Our single-scene and batched steps and ViSP's, timed in ``rounds`` alternating rounds
+    (ours, then ViSP's, each the median of 3 blocks): the machine's speed drifts by 2x from
+    one minute to the next, so a ratio is taken within each round (``visp_ratio_*`` = ViSP's
+    time / ours, the median over the rounds) and every time is the median over the rounds."""
+    rows = []
+    for _ in range(rounds):
+        r = law_steps(calls=calls, repeats=3)
+        r.update(batched_steps(repeats=3))
+        try:
+            r.update(visp_reference(calls=calls, repeats=3))
+        except (RuntimeError, subprocess.CalledProcessError) as e:  # ViSP is there but the harness fails: say so
+            r.update(visp_ibvs_step_us=None, visp_version=None, visp_note=f"{e}{getattr(e, 'stderr', '') or ''}"[-500:])
+        rows.append(r)
+    out = {key: (float(np.median([r[key] for r in rows])) if isinstance(rows[0][key], float) else rows[-1][key]) for key in rows[0] if rows[0][key] is not None}
+    out.setdefault("visp_ibvs_step_us", None)
+    out.setdefault("visp_version", None)
+    if rows[-1].get("visp_note"):
+        out["visp_note"] = rows[-1]["visp_note"]
+    if all(r.get("visp_ibvs_step_us") for r in rows):
+        for mine, name in (("proposed_step_us", "proposed"), ("ibvs_step_us", "ibvs"), ("batched_scene_step_us", "batched"), ("batched_ibvs_scene_step_us", "batched_ibvs")):
+            out[f"visp_ratio_{name}"] = float(np.median([r["visp_ibvs_step_us"] / r[mine] for r in rows]))
+    out["paired_rounds"] = rounds
+    return out
+
+
 def measure(quick: bool = False, on_stage: Callable[[str], None] | None = None) -> dict:
     """Every figure: the contract keys (:data:`KEYS`) plus the extra ones the table shows."""
     stage = on_stage or (lambda s: None)
     k = 0.25 if quick else 1.0
     res: dict = {}
-    stage("single-scene law steps, and ViSP's")
-    res.update(law_steps(calls=int(2000 * k) or 100))
-    try:
-        res.update(visp_reference(calls=int(2000 * k) or 100))
-    except (RuntimeError, subprocess.CalledProcessError) as e:  # ViSP is there but the harness fails: say so
-        res.update(visp_ibvs_step_us=None, visp_version=None, visp_note=f"{e}{getattr(e, 'stderr', '') or ''}"[-500:])
-    stage("batched law steps (N = 10,000)")
-    res.update(batched_steps())
+    stage("law steps (single and batched) and ViSP's, in alternating rounds")
+    res.update(paired_steps(rounds=3 if quick else 5, calls=int(2000 * k) or 100))
     stage("rendering and vision")
     res.update(vision_and_render(frames=max(4, int(12 * k))))
     stage("feature-level closed loops")

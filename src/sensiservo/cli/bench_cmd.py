@@ -28,8 +28,12 @@ def bench(
         return
     visp, mv = res["visp_ibvs_step_us"], res["mvtb_ibvs_step_us"]
 
-    def vs(us: float, ref: float | None, what: str, tail: str = "") -> str:  # a ratio only to a reference measured in this run
-        return "" if ref is None else f"{what} {ref:.1f} us here: {ref / us:.2f}x its speed{tail}"
+    def vs(us: float, ref: float | None, what: str, tail: str = "", ratio: float | None = None) -> str:
+        # a ratio only to a reference measured in this run: ViSP's, paired round by round
+        if ref is None:
+            return ""
+        paired = f", median of {res['paired_rounds']} paired rounds" if ratio is not None else ""
+        return f"{what} {ref:.1f} us here: {ratio if ratio is not None else ref / us:.2f}x its speed{paired}{tail}"
 
     visp_what = f"ViSP {res['visp_version']} IBVS" if visp is not None else ""
     mv_what = f"MVTB {res['mvtb_version']} control law" if mv is not None else ""
@@ -38,11 +42,11 @@ def bench(
         t.add_column(c)
     join = lambda *parts: "; ".join(p for p in parts if p)  # noqa: E731
     rows = [
-        ("proposed step", f"{res['proposed_step_us']:.1f} us", join(vs(res["proposed_step_us"], visp, visp_what), vs(res["proposed_step_us"], mv, mv_what), f"NumPy reference {res['proposed_step_us_reference']:.0f} us")),
-        ("IBVS step (4 points)", f"{res['ibvs_step_us']:.1f} us", join(vs(res["ibvs_step_us"], visp, visp_what), f"NumPy/SVD reference {res['ibvs_step_us_reference']:.0f} us")),
-        ("batched proposed step, N = 10,000", f"{res['batched_scene_step_us']:.2f} us / scene", vs(res["batched_scene_step_us"], visp, visp_what, " (throughput; target 10x)")),
-        ("batched IBVS step, N = 10,000", f"{res['batched_ibvs_scene_step_us']:.2f} us / scene", vs(res["batched_ibvs_scene_step_us"], visp, visp_what)),
-        ("vision, closed loop (track)", f"{res['vision_frame_ms']:.1f} ms / frame", f"full-frame extract {res['vision_full_frame_ms']:.1f} ms; target 15 ms"),
+        ("proposed step", f"{res['proposed_step_us']:.1f} us", join(vs(res["proposed_step_us"], visp, visp_what, ratio=res.get("visp_ratio_proposed")), vs(res["proposed_step_us"], mv, mv_what), f"NumPy reference {res['proposed_step_us_reference']:.0f} us")),
+        ("IBVS step (4 points)", f"{res['ibvs_step_us']:.1f} us", join(vs(res["ibvs_step_us"], visp, visp_what, ratio=res.get("visp_ratio_ibvs")), f"NumPy/SVD reference {res['ibvs_step_us_reference']:.0f} us")),
+        ("batched proposed step, N = 10,000", f"{res['batched_scene_step_us']:.2f} us / scene", vs(res["batched_scene_step_us"], visp, visp_what, " (throughput; target 10x)", res.get("visp_ratio_batched"))),
+        ("batched IBVS step, N = 10,000", f"{res['batched_ibvs_scene_step_us']:.2f} us / scene", vs(res["batched_ibvs_scene_step_us"], visp, visp_what, ratio=res.get("visp_ratio_batched_ibvs"))),
+        ("vision, closed loop (track)", f"{res['vision_frame_ms']:.1f} ms / frame", f"full-frame extract {res['vision_full_frame_ms']:.1f} ms; targets 8 ms and 25 ms (issue 14)"),
         ("render 1626x1238", f"{res['render_frame_ms']:.1f} ms / frame", ""),
         ("feature-level loop, one scene", f"{res['feature_sim_steps_per_s']:,.0f} steps/s", "target 2,000"),
         ("feature-level loop, batched (2,000 scenes)", f"{res['batched_world_steps_per_s']:,.0f} steps/s", ""),
