@@ -139,30 +139,15 @@ def extract(
         raise ValueError("extract: previous must be a 4-corner FeatureSet")
     ip = p.identity
 
+    gray_f = gray.astype(np.float32)
     found = detect(gray, camera, p.detect)
+    verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p)
+    if not verified and found.diagnostics.get("detect_scale", 1) > 1:
+        # the reduced search found nothing that holds: search the full resolution
+        found = detect(gray, camera, dataclasses.replace(p.detect, max_detect_px=None))
+        verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p)
     cands, cut = found.candidates, found.cut_regions
     diag = dict(found.diagnostics)
-
-    # verification (coarse) of every candidate, then full refinement of the best
-    gray_f = gray.astype(np.float32)
-    cut_quads = 0
-    # the coarse check of every candidate leaves the light-strip test to the full refinement of
-    # the chosen one (which falls back to the next candidate when it fails)
-    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2, max_strip_share=None)
-    verified: list[tuple[Candidate, Refined]] = []
-    rejected: list[str] = []
-    for c in cands[: p.detect.max_candidates * 2]:
-        if not np.all(camera.in_image(c.corners_px, ip.border_margin_px)):
-            rejected.append("corner near or beyond the border")
-            cut_quads += 1
-            continue
-        r = refine(gray_f, camera, c.corners_px, coarse)
-        if r.ok and (why := aspect_mismatch(r.corners_xy, ip)) is not None:
-            r.ok, r.why = False, why
-        if r.ok:
-            verified.append((c, r))
-        else:
-            rejected.append(r.why)
     diag["n_verified"] = len(verified)
 
     if previous is None:
@@ -178,9 +163,12 @@ def extract(
             return _fail("partly_out_of_view: no candidate near the previous features, a dark region touches the border", diag, t_start)
         return _fail("lost: no candidate near the previous features (max_jump_frac)", diag, t_start)
     last_why = None
+    # the full refinement starts from the coarse lines (already within a few tenths of a px):
+    # one pass, no RANSAC start
+    full = dataclasses.replace(p.refine, refine_iterations=1) if p.refine.refine_iterations > 1 else p.refine
     for k in order:
-        cand, _ = verified[k]
-        r = refine(gray_f, camera, cand.corners_px, p.refine)
+        cand, coarse_r = verified[k]
+        r = refine(gray_f, camera, camera.project(coarse_r.corners_xy), full, ransac=False)
         if not r.ok:
             last_why = r.why
             continue
@@ -258,6 +246,31 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
         return _fail("partly_out_of_view: a tracked corner is outside the image or at its border", diag, t_start)
     labels = FeatureSet.from_corners(camera.normalize(guess), areas=RECTANGLE_AREAS)  # A-D as guessed
     return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
+
+
+def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams) -> tuple[list[tuple[Candidate, Refined]], list[str], int]:
+    """The coarse check of the candidates: the verified ones with their coarse refinement, the
+    reasons of the others, and how many had a corner at the border."""
+    ip = p.identity
+    cut_quads = 0
+    # the coarse check of every candidate leaves the light-strip test to the full refinement of
+    # the chosen one (which falls back to the next candidate when it fails)
+    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2, max_strip_share=None)
+    verified: list[tuple[Candidate, Refined]] = []
+    rejected: list[str] = []
+    for c in cands[: p.detect.max_candidates * 2]:
+        if not np.all(camera.in_image(c.corners_px, ip.border_margin_px)):
+            rejected.append("corner near or beyond the border")
+            cut_quads += 1
+            continue
+        r = refine(gray_f, camera, c.corners_px, coarse)
+        if r.ok and (why := aspect_mismatch(r.corners_xy, ip)) is not None:
+            r.ok, r.why = False, why
+        if r.ok:
+            verified.append((c, r))
+        else:
+            rejected.append(r.why)
+    return verified, rejected, cut_quads
 
 
 @functools.lru_cache(maxsize=8)
