@@ -73,6 +73,14 @@ def machine() -> str:
     return f"{platform.system()} {platform.machine()}, {cpu}, {cores} cores, Python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}"
 
 
+def _block(fn: Callable[[], object], calls: int) -> float:
+    """Mean time (s) of ``calls`` calls, no warm-up."""
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        fn()
+    return (time.perf_counter() - t0) / calls
+
+
 def _per_call(fn: Callable[[], object], calls: int, repeats: int) -> float:
     """Median over ``repeats`` blocks of the mean time (s) of ``calls`` calls."""
     for _ in range(max(10, calls // 5)):
@@ -123,26 +131,31 @@ def visp_scene() -> np.ndarray:
     return np.vstack(rows)
 
 
-def law_steps(calls: int = 2000, repeats: int = 9) -> dict[str, float]:
-    """Single-scene steps (us): the compiled default and the NumPy reference of both laws."""
+def _law_calls() -> dict[str, tuple[Callable[[], object], int]]:
+    """The single-scene steps to time: name -> (call, calls per block relative to 1)."""
     from .control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS
     from .features import FeatureSet
 
     _, _, cur, des, dep = _scene()
     law, ibvs = PartiallyDecoupledIBVS(), ClassicalIBVS()
+    law_ref, ibvs_ref = PartiallyDecoupledIBVS(), ClassicalIBVS()
+    law_ref.engine = ibvs_ref.engine = "reference"
     pc, pd, pz = FeatureSet(points=cur.points), FeatureSet(points=des.points), DepthEstimate(dep.points)
-    out = {}
-    for name, lw, args in (("proposed", law, (cur, des, dep)), ("ibvs", ibvs, (pc, pd, pz))):
-        for engine in ("auto", "reference"):
-            lw.engine = engine
-            n = calls if engine == "auto" else max(200, calls // 10)
-            out[f"{name}_step_us" + ("" if engine == "auto" else "_reference")] = 1e6 * _per_call(lambda: lw.step(*args), n, repeats)
-        lw.engine = "auto"
-    return out
+    return {
+        "proposed_step_us": (lambda: law.step(cur, des, dep), 1),
+        "proposed_step_us_reference": (lambda: law_ref.step(cur, des, dep), 10),
+        "ibvs_step_us": (lambda: ibvs.step(pc, pd, pz), 1),
+        "ibvs_step_us_reference": (lambda: ibvs_ref.step(pc, pd, pz), 10),
+    }
 
 
-def batched_steps(n_scenes: int = 10_000, repeats: int = 7) -> dict[str, float]:
-    """The compiled batched laws on ``n_scenes`` distinct scenes, us per scene-step."""
+def law_steps(calls: int = 2000, repeats: int = 9) -> dict[str, float]:
+    """Single-scene steps (us): the compiled default and the NumPy reference of both laws."""
+    return {k: 1e6 * _per_call(fn, max(200, calls // div), repeats) for k, (fn, div) in _law_calls().items()}
+
+
+def _batched_calls(n_scenes: int = 10_000) -> dict[str, Callable[[], object]]:
+    """The compiled batched laws on ``n_scenes`` distinct scenes: name -> one batch step."""
     from .control import ClassicalIBVS, PartiallyDecoupledIBVS, kernels
     from .sim import Envelope, ExactSensor
 
@@ -163,12 +176,15 @@ def batched_steps(n_scenes: int = 10_000, repeats: int = 7) -> dict[str, float]:
     ar, prm = law.areas_array(des.areas), law.kernel_params()
     out_p, sw = np.empty((n_scenes, kernels.PROPOSED.size)), np.empty((n_scenes, 1))
     out_i = np.empty((n_scenes, kernels.IBVS.size))
-    fp = lambda: kernels.proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, ar, prm, out_p, sw)  # noqa: E731
-    fi = lambda: kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), out_i)  # noqa: E731
     return {
-        "batched_scene_step_us": 1e6 * _per_call(fp, 1, repeats) / n_scenes,
-        "batched_ibvs_scene_step_us": 1e6 * _per_call(fi, 1, repeats) / n_scenes,
+        "batched_scene_step_us": lambda: kernels.proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, ar, prm, out_p, sw),
+        "batched_ibvs_scene_step_us": lambda: kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), out_i),
     }
+
+
+def batched_steps(n_scenes: int = 10_000, repeats: int = 7) -> dict[str, float]:
+    """The compiled batched laws on ``n_scenes`` distinct scenes, us per scene-step."""
+    return {k: 1e6 * _per_call(fn, 1, repeats) / n_scenes for k, fn in _batched_calls(n_scenes).items()}
 
 
 def vision_and_render(frames: int = 12) -> dict[str, float]:
@@ -354,21 +370,31 @@ def visp_reference(calls: int = 2000, repeats: int = 9, scene: np.ndarray | None
     return {"visp_ibvs_step_us": float(out["visp_ibvs_step_us"]), "visp_version": out["visp_version"], "visp_velocity": out["velocity"]}
 
 
-def paired_steps(rounds: int = 5, calls: int = 2000) -> dict:
-    """Our single-scene and batched steps and ViSP's, timed in ``rounds`` alternating rounds
-    (ours, then ViSP's, each the median of 3 blocks): the machine's speed drifts by 2x from
-    one minute to the next, so a ratio is taken within each round (``visp_ratio_*`` = ViSP's
-    time / ours, the median over the rounds) and every time is the median over the rounds."""
+def paired_steps(rounds: int = 15, calls: int = 1000, n_scenes: int = 10_000) -> dict:
+    """Our single-scene and batched steps and ViSP's, timed in ``rounds`` short alternating
+    rounds (each: one block of ``calls`` calls of each of our steps, one batch of
+    ``n_scenes``, then one block of ViSP's): the machine's speed drifts by 2x within seconds,
+    so a ratio is taken within each round (``visp_ratio_*`` = ViSP's time / ours, the median
+    over the rounds), and every time is the median over the rounds. The NumPy references are
+    timed once, after."""
+    laws, batched = _law_calls(), _batched_calls(n_scenes)
+    fast = {k: v for k, v in laws.items() if not k.endswith("_reference")}
+    for fn, _ in fast.values():  # warm-up (compilation, caches)
+        for _ in range(max(10, calls)):
+            fn()
+    for fn in batched.values():
+        fn()
     rows = []
     for _ in range(rounds):
-        r = law_steps(calls=calls, repeats=3)
-        r.update(batched_steps(repeats=3))
+        r = {k: 1e6 * _block(fn, calls) for k, (fn, _) in fast.items()}
+        r.update({k: 1e6 * _block(fn, 1) / n_scenes for k, fn in batched.items()})
         try:
-            r.update(visp_reference(calls=calls, repeats=3))
+            r.update(visp_reference(calls=calls, repeats=1))
         except (RuntimeError, subprocess.CalledProcessError) as e:  # ViSP is there but the harness fails: say so
             r.update(visp_ibvs_step_us=None, visp_version=None, visp_note=f"{e}{getattr(e, 'stderr', '') or ''}"[-500:])
         rows.append(r)
     out = {key: (float(np.median([r[key] for r in rows])) if isinstance(rows[0][key], float) else rows[-1][key]) for key in rows[0] if rows[0][key] is not None}
+    out.update({k: 1e6 * _per_call(fn, max(200, calls // div), 3) for k, (fn, div) in laws.items() if k.endswith("_reference")})
     out.setdefault("visp_ibvs_step_us", None)
     out.setdefault("visp_version", None)
     if rows[-1].get("visp_note"):
@@ -386,7 +412,7 @@ def measure(quick: bool = False, on_stage: Callable[[str], None] | None = None) 
     k = 0.25 if quick else 1.0
     res: dict = {}
     stage("law steps (single and batched) and ViSP's, in alternating rounds")
-    res.update(paired_steps(rounds=3 if quick else 5, calls=int(2000 * k) or 100))
+    res.update(paired_steps(rounds=5 if quick else 15, calls=int(1000 * k) or 100))
     stage("rendering and vision")
     res.update(vision_and_render(frames=max(4, int(12 * k))))
     stage("feature-level closed loops")
