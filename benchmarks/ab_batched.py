@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from sensiservo import bench
-from sensiservo.control import PartiallyDecoupledIBVS, kernels
-from sensiservo.sim import Envelope, ExactSensor
+from sensiservo.control import kernels
 
 ROOT = Path(__file__).resolve().parents[1]
 KERNELS = "src/sensiservo/control/kernels"
@@ -45,20 +44,7 @@ def old_kernels(rev: str, where: Path):
 
 def scenes(n_scenes: int = 10_000):
     """The arguments of ``proposed_step_batch`` that ``bench.batched_steps`` builds."""
-    target, T_des, _, des, _ = bench._scene()
-    rng = np.random.default_rng(0)
-    sensor = ExactSensor()
-    views = []
-    while len(views) < 256:
-        T = Envelope().sample(rng, target, T_des)[1]
-        views.append((sensor.observe(target, T).features, target.corners_camera(T)[:, 2]))
-    pick = rng.integers(0, len(views), n_scenes)
-    P = np.stack([views[i][0].points for i in pick])
-    L = np.stack([views[i][0].oriented_lines for i in pick])
-    Zp = np.stack([views[i][1] for i in pick])
-    Pd, Ld, Ldcs, Sd = (np.ascontiguousarray(np.repeat(a[None], n_scenes, 0)) for a in (des.points, des.oriented_lines, des.oriented_line_cs, des.area_values()))
-    law = PartiallyDecoupledIBVS()
-    return P, L, Pd, Ld, Ldcs, Sd, Zp, Zp.copy(), law.areas_array(des.areas), law.kernel_params()
+    return bench.batched_scenes(n_scenes)
 
 
 def main() -> None:

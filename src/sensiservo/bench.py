@@ -154,9 +154,11 @@ def law_steps(calls: int = 2000, repeats: int = 9) -> dict[str, float]:
     return {k: 1e6 * _per_call(fn, max(200, calls // div), repeats) for k, (fn, div) in _law_calls().items()}
 
 
-def _batched_calls(n_scenes: int = 10_000) -> dict[str, Callable[[], object]]:
-    """The compiled batched laws on ``n_scenes`` distinct scenes: name -> one batch step."""
-    from .control import ClassicalIBVS, PartiallyDecoupledIBVS, kernels
+def batched_scenes(n_scenes: int = 10_000) -> tuple:
+    """The arguments of ``kernels.proposed_step_batch`` (before its outputs) for ``n_scenes``
+    distinct scenes drawn from 256 views of the default envelope: ``P, L, Pd, Ld, Ldcs, Sd,
+    Zp, Zl, areas, params``."""
+    from .control import PartiallyDecoupledIBVS
     from .sim import Envelope, ExactSensor
 
     target, T_des, _, des, _ = _scene()
@@ -170,14 +172,22 @@ def _batched_calls(n_scenes: int = 10_000) -> dict[str, Callable[[], object]]:
     P = np.stack([views[i][0].points for i in pick])
     L = np.stack([views[i][0].oriented_lines for i in pick])  # the form the law's kernel takes
     Zp = np.stack([views[i][1] for i in pick])
-    Zl = Zp.copy()
     Pd, Ld, Ldcs, Sd = (np.ascontiguousarray(np.repeat(a[None], n_scenes, 0)) for a in (des.points, des.oriented_lines, des.oriented_line_cs, des.area_values()))
-    law, ibvs = PartiallyDecoupledIBVS(), ClassicalIBVS()
-    ar, prm = law.areas_array(des.areas), law.kernel_params()
+    law = PartiallyDecoupledIBVS()
+    return P, L, Pd, Ld, Ldcs, Sd, Zp, Zp.copy(), law.areas_array(des.areas), law.kernel_params()
+
+
+def _batched_calls(n_scenes: int = 10_000) -> dict[str, Callable[[], object]]:
+    """The compiled batched laws on ``n_scenes`` distinct scenes: name -> one batch step."""
+    from .control import ClassicalIBVS, kernels
+
+    args = batched_scenes(n_scenes)
+    P, Pd, Zp = args[0], args[2], args[6]
+    ibvs = ClassicalIBVS()
     out_p, sw = np.empty((n_scenes, kernels.PROPOSED.size)), np.empty((n_scenes, 1))
     out_i = np.empty((n_scenes, kernels.IBVS.size))
     return {
-        "batched_scene_step_us": lambda: kernels.proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, ar, prm, out_p, sw),
+        "batched_scene_step_us": lambda: kernels.proposed_step_batch(*args, out_p, sw),
         "batched_ibvs_scene_step_us": lambda: kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), out_i),
     }
 

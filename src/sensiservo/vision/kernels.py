@@ -18,30 +18,13 @@ the NumPy twins (these loops as plain Python would be ~100x slower than NumPy).
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 __all__ = ["JIT", "profile_edges", "robust_line", "distort", "undistort"]
 
-# The same switch as control.kernels.jit (not imported from there: that would import the
-# control laws' kernels with every image-processing import).
-try:
-    if os.environ.get("SENSISERVO_NO_JIT", "") == "1":
-        raise ImportError("disabled by SENSISERVO_NO_JIT=1")
-    import numba
-
-    JIT = True
-
-    def _jit(f):
-        # cache=True: compiled once per machine; no fastmath: the twins' arithmetic, in order
-        return numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")(f)
-
-except ImportError:  # pragma: no cover - exercised by the SENSISERVO_NO_JIT=1 test
-    JIT = False
-
-    def _jit(f):
-        return f
+from .._jit import JIT
+from .._jit import jit as _jit
 
 
 @_jit

@@ -1,28 +1,10 @@
-"""The compile switch: numba when installed (and not disabled), plain Python otherwise."""
+"""The compile switch (``sensiservo._jit``, shared with the vision kernels) and the control
+kernels' constants."""
 
 from __future__ import annotations
 
-import os
-
-try:  # numba is a core dependency; the fallback keeps a broken/missing install usable
-    if os.environ.get("SENSISERVO_NO_JIT", "") == "1":
-        raise ImportError("disabled by SENSISERVO_NO_JIT=1")
-    import numba
-
-    JIT = True
-
-    def _jit(f):
-        # cache=True: compiled once per machine (into __pycache__), not once per process.
-        # No fastmath: results must equal the reference to rounding, in a fixed order.
-        # error_model="numpy": 1/0 is inf (as in the NumPy reference), not ZeroDivisionError.
-        return numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")(f)
-
-except ImportError:  # pragma: no cover - exercised by the SENSISERVO_NO_JIT=1 test
-    JIT = False
-
-    def _jit(f):
-        return f
-
+from ..._jit import JIT
+from ..._jit import jit as _jit
 
 # Largest condition number of A solved here through A^T A: the Gram matrix squares it, so at
 # 1e4 the result is good to ~1e-8 relative (measured, tests/test_kernels.py); above, the laws'
