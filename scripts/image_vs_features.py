@@ -1,0 +1,42 @@
+"""The suite's cases at feature level and in image mode, side by side (docs/vision.md, "Image
+mode against feature level"): for each case of ``sim.suite.canonical_cases()`` and each method,
+whether it converged, in how many steps, and the final rotation error from the desired pose.
+Ideal mover; feature level = exact projection + the scenario's pixel noise (the corners'
+identity known); image mode = rendered frames, the extractor, identity from the target's
+geometry.
+
+    PYTHONPATH=src python scripts/image_vs_features.py [--methods proposed ibvs] [--steps 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from sensiservo.sim.experiment import run_method
+from sensiservo.sim.suite import canonical_cases
+
+
+def cell(run) -> str:
+    res = run.result
+    rot_deg = math.degrees(res.final_error(run.T_desired)[1])
+    head = "yes" if res.converged else f"no ({res.reason.split(':')[0]})"
+    return f"{head}, {res.steps} steps, {rot_deg:.1f} deg off"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--methods", nargs="+", default=["proposed", "ibvs"])
+    ap.add_argument("--steps", type=int, default=100, help="the scenario's step budget")
+    a = ap.parse_args()
+    print("| case | method | feature level | image mode |\n|---|---|---|---|")
+    for case in canonical_cases():
+        sc = case.scenario(a.steps)
+        for m in a.methods:
+            feat = run_method(m, sc, features_only=True, arm=False)
+            img = run_method(m, sc, features_only=False, arm=False)
+            print(f"| {case.name} | {m} | {cell(feat)} | {cell(img)} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
