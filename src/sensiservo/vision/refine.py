@@ -52,19 +52,15 @@ class RefineParams:
     # strongest bright-to-dark step, so that a side whose outside changes along it (a box's
     # edge against a street scene: brighter here, darker there) keeps its edge points.
     edge_model: str = "rising"
-    # with edge_model "either": least share of the supported profiles, over all 4 sides, whose
-    # step rises outward (the quadrilateral is darker inside than around it)
-    min_dark_share: float = 0.0
-    # None, or the largest share of a side's profiles that may show a dark-to-bright step
-    # (outward) at one depth 4-40 px inside it: a quadrilateral whose side is the far edge of a
-    # light strip (a box's margin around the target) shows the target's own edge there
+    # None, or the longest unbroken share of a side's profiles that may show a dark-to-bright
+    # step (outward) on one straight line 4 px to 45 % of the quadrilateral inside it, bright
+    # from it out to the side (``_inner_step``): a quadrilateral whose side is the far edge of
+    # a light strip (a box's margin round the target) shows the target's own edge there
     max_strip_share: float | None = None
 
     def __post_init__(self) -> None:
         if self.edge_model not in ("rising", "either"):
             raise ValueError(f"RefineParams.edge_model must be 'rising' or 'either', not {self.edge_model!r}")
-        if not (0 <= self.min_dark_share <= 1):
-            raise ValueError("RefineParams.min_dark_share must lie in [0, 1]")
         if self.centroid_halfwidth_px <= 0 or self.profile_halfwidth_px < self.centroid_halfwidth_px + 1:
             raise ValueError("RefineParams: need 0 < centroid_halfwidth_px <= profile_halfwidth_px - 1")
         if not (0 < self.min_support <= 1):
@@ -184,8 +180,6 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
         r.ok, r.why = False, f"edge residual rms {np.round(rms, 2).tolist()} px > {p.max_rms_px}"
     elif p.max_strip_share is not None and (strip := _inner_step(gray_f, uv_c, p))[1] > p.max_strip_share:
         r.ok, r.why = False, f"edge {strip[0]} is the far side of a light strip ({strip[1]:.0%} of it shows an edge {strip[2]:.0f} px inside)"
-    elif np.any(rising < p.min_dark_share):
-        r.ok, r.why = False, f"edge not darker inside: share of edge points rising outward {np.round(rising, 2).tolist()} < {p.min_dark_share}"
     return r
 
 
