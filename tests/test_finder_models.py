@@ -113,3 +113,17 @@ def test_short_sides_among_many_longer_lines_are_found(seed):
     ex = extract(img, CAM)
     assert ex.found, ex.reason
     assert _err(ex.corners_px, small) < 0.4
+
+
+def test_a_large_image_is_searched_smaller_and_refined_at_full_resolution():
+    # 1801 x 1001 px (odd: the reduced search drops the last row/column of its 2 x 2 blocks)
+    w, h, s = 1801, 1001, 4
+    quad = np.array([[420.0, 260.0], [1390.0, 330.0], [1350.0, 790.0], [380.0, 700.0]])
+    big = np.full((h * s, w * s), 215, np.uint8)
+    cv2.fillPoly(big, [np.round((quad + 0.5) * s - 0.5).astype(np.int32)], 40)
+    img = cv2.GaussianBlur(cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA), (0, 0), 1.0)
+    cam = nominal_camera(w, h)
+    ex = extract(img, cam)
+    assert ex.found, ex.reason
+    assert ex.diagnostics["detect_scale"] == 2
+    assert _err(ex.corners_px, quad) < 0.3  # fillPoly's boundary: up to 1/4 px

@@ -99,7 +99,9 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
     thresholds scaled to match."""
     h, w = gray.shape
     k = max(1, int(np.ceil(max(h, w) / p.max_detect_px))) if p.max_detect_px else 1
-    work = cv2.resize(gray, (w // k, h // k), interpolation=cv2.INTER_AREA) if k > 1 else gray
+    # k x k blocks exactly (the last < k rows/columns left out), so working pixel i is the mean
+    # of input pixels k i .. k i + k - 1
+    work = cv2.resize(gray[: h // k * k, : w // k * k], (w // k, h // k), interpolation=cv2.INTER_AREA) if k > 1 else gray
     blurred = cv2.GaussianBlur(work, (0, 0), p.pre_blur_px) if p.pre_blur_px > 0 else work
     noise = noise_sigma(work)
     high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, 8.0 * noise)
