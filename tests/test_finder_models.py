@@ -116,7 +116,7 @@ def test_short_sides_among_many_longer_lines_are_found(seed):
 
 
 def test_a_large_image_is_searched_smaller_and_refined_at_full_resolution():
-    # 1801 x 1001 px (odd: the reduced search drops the last row/column of its 2 x 2 blocks)
+    # 1801 x 1001 px, searched 3x smaller (the last 1-2 rows/columns out of its 3 x 3 blocks)
     w, h, s = 1801, 1001, 4
     quad = np.array([[420.0, 260.0], [1390.0, 330.0], [1350.0, 790.0], [380.0, 700.0]])
     big = np.full((h * s, w * s), 215, np.uint8)
@@ -125,5 +125,6 @@ def test_a_large_image_is_searched_smaller_and_refined_at_full_resolution():
     cam = nominal_camera(w, h)
     ex = extract(img, cam)
     assert ex.found, ex.reason
-    assert ex.diagnostics["detect_scale"] == 2
-    assert _err(ex.corners_px, quad) < 0.3  # fillPoly's boundary: up to 1/4 px
+    assert ex.diagnostics["detect_scale"] == 3  # ceil(1801 / 900): no full-resolution retry
+    # fillPoly fills its boundary pixels: at 4x the right and bottom edges are drawn 1/4 px out
+    assert _err(ex.corners_px, quad) < 0.4

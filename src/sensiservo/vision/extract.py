@@ -141,7 +141,7 @@ def extract(
 
     gray_f = gray.astype(np.float32)
     found = detect(gray, camera, p.detect)
-    verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p)
+    verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1))
     if not verified and found.diagnostics.get("detect_scale", 1) > 1:
         # the reduced search found nothing that holds: search the full resolution
         found = detect(gray, camera, dataclasses.replace(p.detect, max_detect_px=None))
@@ -248,14 +248,17 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
     return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
 
 
-def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams) -> tuple[list[tuple[Candidate, Refined]], list[str], int]:
+def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams, scale: int = 1) -> tuple[list[tuple[Candidate, Refined]], list[str], int]:
     """The coarse check of the candidates: the verified ones with their coarse refinement, the
-    reasons of the others, and how many had a corner at the border."""
+    reasons of the others, and how many had a corner at the border. ``scale``: the candidates
+    come from a search ``scale`` times smaller (their lines are that much coarser: the first
+    profiles reach that much further)."""
     ip = p.identity
     cut_quads = 0
     # the coarse check of every candidate leaves the light-strip test to the full refinement of
     # the chosen one (which falls back to the next candidate when it fails)
-    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2, max_strip_share=None)
+    W = max(p.refine.profile_halfwidth_px, 4.0 * scale + 4.0)
+    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2, max_strip_share=None, profile_halfwidth_px=W)
     verified: list[tuple[Candidate, Refined]] = []
     rejected: list[str] = []
     for c in cands[: p.detect.max_candidates * 2]:
