@@ -54,8 +54,8 @@ def test_either_model_keeps_a_side_whose_outside_turns_darker():
     either = refine(g, CAM, start, RefineParams(local_contrast_px=3.0, edge_model="either"))
     assert not rising.ok and ("1" in rising.why), rising.why  # half of the right side shows no rising edge
     assert either.ok, either.why
-    assert either.support[1] > 0.9 and 0.3 < either.dark_share[1] < 0.7, (either.support, either.dark_share)
-    assert np.all(either.dark_share[[0, 2, 3]] == 1.0)
+    assert either.support[1] > 0.9 and 0.3 < either.rising_share[1] < 0.7, (either.support, either.rising_share)
+    assert np.all(either.rising_share[[0, 2, 3]] == 1.0)
     # (the drawing puts an edge up to 1/8 px off where two polygons meet: fillPoly's boundary)
     assert _err(CAM.project(either.corners_xy), TARGET) < 0.3
 

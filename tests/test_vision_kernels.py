@@ -10,6 +10,7 @@ from sensiservo.sim import Envelope, RectangleTarget
 from sensiservo.sim.render import RenderSettings, render
 from sensiservo.vision import Camera, kernels
 from sensiservo.vision import refine as R
+from sensiservo.vision.camera import _UNDISTORT_CRITERIA
 from sensiservo.vision.extract import extract, track
 
 pytestmark = pytest.mark.skipif(not kernels.JIT, reason="numba not available: the NumPy path is the only one")
@@ -88,7 +89,11 @@ def test_distortion_kernels_equal_opencv(cam):
     rng = np.random.default_rng(7)
     uv = rng.uniform([-20, -20], [cam.width + 20, cam.height + 20], (2000, 2))
     xy = cam.normalize(uv)  # OpenCV
-    assert np.abs(R._normalize(cam, uv) - xy).max() * cam.fx < 1e-9
+    if kernels.JIT:  # the kernel undistortion that kernels.edge_points uses, against OpenCV's
+        got = np.empty_like(uv)
+        _, max_iter, eps = _UNDISTORT_CRITERIA
+        kernels.undistort(np.ascontiguousarray(uv), *R._intrinsics(cam), max_iter, eps, got)
+        assert np.abs(got - xy).max() * cam.fx < 1e-9
     assert np.abs(R._project(cam, xy) - cam.project(xy)).max() < 1e-9
 
 
@@ -121,3 +126,18 @@ def test_track_and_extract_with_and_without_the_kernels(monkeypatch):
         assert a.found and b.found
         assert np.abs(a.corners_px - b.corners_px).max() < 1e-4
         assert np.abs(a.corners_px - truth).max() < 0.1  # and both on the true corners
+
+
+def test_batched_quad_geometry_equals_the_scalar_functions():
+    # detect ranks thousands of Hough quadrilaterals at once with quad.poly_areas / convex_cw;
+    # the scalar poly_area / is_convex_cw (doctested on a drawn square) are their references
+    from sensiservo.vision.quad import convex_cw, is_convex_cw, poly_area, poly_areas
+
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(0, 100, (3000, 4, 2))
+    Q[:10] = Q[:10, [0, 0, 2, 3]]  # a repeated corner: a zero-length side
+    assert np.allclose(poly_areas(Q), [poly_area(q) for q in Q], rtol=0, atol=1e-9)
+    for angle in (0.0, 25.0):
+        want = np.array([is_convex_cw(q, angle) for q in Q])
+        assert want.any() and not want.all()  # both kinds occur
+        assert np.array_equal(convex_cw(Q, angle), want)

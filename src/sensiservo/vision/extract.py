@@ -149,14 +149,16 @@ def extract(
     cands, cut = found.candidates, found.cut_regions
     diag = dict(found.diagnostics)
     diag["n_verified"] = len(verified)
+    quads_px = [camera.project(r.corners_xy) for _, r in verified]  # once: the frame rule and the weights use them
 
     if previous is None:
         # a quadrilateral round a clearly darker verified one is its frame (a grey card on a
         # white wall, a box's light face): the darker one inside is the target
-        frames = frames_around([camera.project(r.corners_xy) for _, r in verified], [r.inside_gray for _, r in verified], [r.outside_gray for _, r in verified])
+        frames = frames_around(quads_px, [r.inside_gray for _, r in verified], [r.outside_gray for _, r in verified])
         verified = [v for k, v in enumerate(verified) if k not in frames]
+        quads_px = [uv for k, uv in enumerate(quads_px) if k not in frames]
     # the ranking weight: the edge evidence, and how much of the inside is dark
-    weights = [r.edge_weight() * dark_share(gray_f, camera.project(r.corners_xy), r.inside_gray, r.outside_gray) for _, r in verified]
+    weights = [r.edge_weight() * dark_share(gray_f, uv, r.inside_gray, r.outside_gray) for uv, (_, r) in zip(quads_px, verified)]
     order = rank([r.corners_xy for _, r in verified], camera, previous, ip, weights)
     if previous is not None and verified and not order:
         if cut or cut_quads:

@@ -87,7 +87,7 @@ class Refined:
     n_points: np.ndarray | None = None
     inside_gray: float = np.nan  # median grey level just inside / outside the edges
     outside_gray: float = np.nan
-    dark_share: np.ndarray | None = None  # (4,) per edge, share of the supported profiles whose step rises outward
+    rising_share: np.ndarray | None = None  # (4,) per edge, share of the supported profiles whose step rises outward
 
     def edge_weight(self, falling: float = 0.5) -> float:
         """The least, over the 4 edges, of the edge support with the points where the edge
@@ -96,7 +96,7 @@ class Refined:
         the dark one inside it."""
         if self.support is None:
             return 0.0
-        rise = np.ones(4) if self.dark_share is None else self.dark_share
+        rise = np.ones(4) if self.rising_share is None else self.rising_share
         return float(np.min(self.support * (rise + falling * (1 - rise))))
 
 
@@ -274,18 +274,6 @@ def _project(camera: Camera, xy: np.ndarray) -> np.ndarray:
     xy = np.ascontiguousarray(xy, dtype=float).reshape(-1, 2)
     out = np.empty_like(xy)
     kernels.distort(xy, *_intrinsics(camera), out)
-    return out
-
-
-def _normalize(camera: Camera, uv: np.ndarray) -> np.ndarray:
-    """``camera.normalize`` of finite points; compiled (``kernels.undistort``, OpenCV's
-    iteration and stopping rule) when numba is there."""
-    if not kernels.JIT:
-        return camera.normalize(uv)
-    uv = np.ascontiguousarray(uv, dtype=float).reshape(-1, 2)
-    out = np.empty_like(uv)
-    _, max_iter, eps = _UNDISTORT_CRITERIA
-    kernels.undistort(uv, *_intrinsics(camera), max_iter, eps, out)
     return out
 
 
