@@ -333,14 +333,19 @@ def _cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sensiservo" / "visp-bench"
 
 
-def visp_binary() -> tuple[Path | None, str]:
-    """The ViSP harness ``benchmarks/visp/visp_ibvs_bench.cpp`` compiled against the installed
-    ViSP, and ViSP's version; ``(None, why)`` when it cannot be built here (no source checkout,
-    no ``pkg-config``, no ViSP, no C++ compiler). Built once with ``$CXX`` (else ``c++``/``g++``)
+def visp_binary(source: str | os.PathLike = "visp_ibvs_bench.cpp") -> tuple[Path | None, str]:
+    """A ViSP harness compiled against the installed ViSP, and ViSP's version; ``(None, why)``
+    when it cannot be built here (no source checkout, no ``pkg-config``, no ViSP, no C++
+    compiler). ``source``: a file name under ``benchmarks/visp`` (default: the IBVS timing
+    harness ``visp_ibvs_bench.cpp``) or a path to any single-file C++ source (e.g.
+    ``scripts/visp/mire2_me_reference.cpp``). Built once with ``$CXX`` (else ``c++``/``g++``)
     ``-O2`` and ``pkg-config --cflags --libs visp``, and cached in ``~/.cache/sensiservo/visp-bench``
-    under the hash of the source, the compiler, the flags and the version. A failing build of
-    a present ViSP raises ``RuntimeError`` with the compiler's message."""
-    src = _BENCHMARKS / "visp" / "visp_ibvs_bench.cpp"
+    under the source's stem and the hash of the source, the compiler, the flags and the
+    version. A failing build of a present ViSP raises ``RuntimeError`` with the compiler's
+    message."""
+    src = Path(source)
+    if not src.is_absolute() and len(src.parts) == 1:
+        src = _BENCHMARKS / "visp" / src
     if not src.exists():
         return None, f"{src} not found (a source checkout has it)"
     if shutil.which("pkg-config") is None:
@@ -353,7 +358,7 @@ def visp_binary() -> tuple[Path | None, str]:
     pc = lambda *a: subprocess.run(["pkg-config", *a, "visp"], capture_output=True, text=True, check=True).stdout.strip()  # noqa: E731
     version, flags = pc("--modversion"), pc("--cflags", "--libs").split()
     key = hashlib.sha256("\0".join([src.read_text(), cxx, *flags, version]).encode()).hexdigest()[:16]
-    exe = _cache_dir() / f"visp_ibvs_bench-{key}"
+    exe = _cache_dir() / f"{src.stem}-{key}"
     if not exe.exists():
         exe.parent.mkdir(parents=True, exist_ok=True)
         tmp = exe.with_name(f"{exe.name}.{os.getpid()}.tmp")
