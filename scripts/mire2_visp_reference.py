@@ -5,28 +5,46 @@ Provenance. ``scripts/visp/mire2_me_reference.cpp`` (built against the installed
 ``sensiservo.bench.visp_binary``) initialises, in every frame, one ``vpMeLine`` a side of the
 dark square on the middle 70 % of the side of the dot-based reference
 (``tests/data/mire2_corners.json``, ``scripts/mire2_reference.py``: an initial guess only, about
-1 px off), tracks it ``--tracks`` times on the frame (sites re-sought along the normal within
-``--range`` px, ViSP's robust Tukey line fit), keeps the sites in a band around that middle part
-and refits, and intersects adjacent lines. The corners are thus measured on the square's
+1 px off), tracks it ``--tracks`` times on the (upsampled, below) frame (sites sought along the normal
+within ``--range`` px, ViSP's robust Tukey line fit), keeps the sites in a band around that
+middle part and refits (``vpMeLine::leastSquare``), and intersects adjacent lines
+(``vpMeLine::intersection``). The corners are thus measured on the square's
 edges in each frame by ViSP's code; only the starting lines come from the dots.
 
-The moving-edges settings (vpMe), chosen for 384 x 288 frames with ~1 px of blur and a
-contrast of 60-150 grey levels:
+A vpMeSite is found at whole pixels along its normal (the pixel of largest oriented-mask
+response), so on the frame itself ViSP's tracker is a pixel-level one: with its default 5 x 5
+masks on the 384 x 288 frames it measures median 0.57 / p90 1.00 px on the validation
+images (``--upsample 1 --mask-size 5 --sample-step 3 --min-contrast 10``), too coarse to judge
+0.5 px. The program therefore tracks each frame upsampled ``--upsample 8`` times by ViSP's own bilinear resize
+(``vpImageTools::resize``, INTERPOLATION_LINEAR; the bicubic one of ViSP 3.5 shifts its
+kernel by a pixel where the fraction is >= 0.5, so is not used), which makes the pixel
+quantisation 1/8 px, and maps the corners back.
 
-- ``--range 4``: +/- 4 px searched along the normal: the guess's ~1 px error with margin, and
-  little room for the clutter 4-6 px beyond the box's margin;
-- ``--sample-step 3``: a site every 3 px (30-80 sites a side);
-- ``--threshold 20000``: ViSP's likelihood is |2 x the mask's convolution| (mask of +/-100
-  weights, 10 pixels a side for a 5 x 5 mask): 20000 is a step of about 10 grey levels;
-- ``--mask-size 5``: ViSP's default oriented 5 x 5 step masks, 180 of them (one a degree);
-- ``--tracks 3`` and ``--min-sites 8``: a side with fewer good sites makes the frame null.
+The moving-edges settings (vpMe), chosen on the validation images and kept for mire-2 (the
+frames have ~1 px of blur and a contrast of 60-150 grey levels); lengths in frame pixels:
 
-The tracker returns its corners in ViSP's (i, j) = (row, column) addressing, given back as
-(x, y) = (j, i). A vpMeSite convolves the pixel ``(int)`` of its query position but keeps the
-untruncated position, so its positions are those of pixel *corners*, not centres: the raw
-corners sit +0.5 px from the truth in x and y. ``--validate`` measures this on images with
-exact corners (``sim.composite``, pixel centres at integers), and the data file stores the
-corners with the measured offset ``CONVENTION_SHIFT`` subtracted (and says so in its header).
+- ``--range 4``: +/- 4 px searched along the normal (32 upsampled px): the starting lines'
+  ~1 px error with margin, less than the 4-6 px to the clutter beyond the box's margin; the
+  first search (``setInitRange``) covers the whole range and keeps the largest response;
+- ``--sample-step 2``: a site every 2 px (25-125 good sites a side on mire-2);
+- ``--mask-size 21``: ViSP's oriented step masks (180, one a degree) of 21 x 21 upsampled px,
+  2.6 frame px: about the width of the blurred edge (on the validation, 9 and 15 at 8x gave
+  median 0.20 and 0.15 px, 9 at 4x 0.20 px);
+- ``--min-contrast 5``: the likelihood threshold as a step of 5 grey levels (ViSP scores
+  |2 x the convolution| with +/-100 weights: threshold = 100 n (n - 1) x 5 for an n x n mask);
+- ``--tracks 3``: ``vpMeLine::track`` after ``initTracking``; on one still image it leaves the
+  sites where the initial search put them (each site re-tracks to the response most like its
+  own), so it changes nothing measurable;
+- ``--min-sites 8``: a side with fewer good sites in its band makes the frame null.
+
+Validation (``--validate 200``: ``sim.composite(seed, "isolated")``, 384 x 288, exact
+corners, started from the truth + N(0, 0.7) px a coordinate): corner error median 0.131 /
+p90 0.339 / max 1.083 px (12 of 200 null; shortest side >= 80 px as on mire-2: 0.119 / 0.330
+/ 0.589 px).
+
+Frames whose ViSP corners depart from the dot reference by more than ``--max-dev`` (3 px) are
+null (one of the two failed grossly: 8 frames, 0002 and 0242-0255, a side of the square on
+another edge); the others are null because a side had too few sites or no dot reference.
 
     PYTHONPATH=src python scripts/mire2_visp_reference.py                  # -> tests/data/mire2_visp_corners.json
     PYTHONPATH=src python scripts/mire2_visp_reference.py --validate 200   # the tracker's own accuracy

@@ -1,6 +1,8 @@
 """Detection rate and corner accuracy of ``vision.extract`` on ViSP's real ``mire-2`` sequence
-(Debian package visp-images-data), against the independent reference corners of
-``tests/data/mire2_corners.json`` (scripts/mire2_reference.py: a homography from the dots).
+(Debian package visp-images-data), against independent reference corners: ``--reference dots``
+(default) ``tests/data/mire2_corners.json`` (scripts/mire2_reference.py: a homography from the
+dots), or ``--reference visp`` ``tests/data/mire2_visp_corners.json``
+(scripts/mire2_visp_reference.py: ViSP's moving-edges line tracker on the square's sides).
 
 Frames are split into ``isolated`` (every side of the square clear of anything as dark as
 it, judged from the image at the reference corners: :func:`frame_class`) and ``clutter``.
@@ -10,7 +12,7 @@ the 4 cyclic labellings. A result more than ``--wrong-px`` from the reference is
 wrong, not as found. The nominal camera of the image size is used (``vision.nominal``): the
 corners do not depend on it.
 
-    python scripts/vision_real.py [--step 1]
+    python scripts/vision_real.py [--step 1] [--reference dots|visp]
 """
 
 from __future__ import annotations
@@ -27,7 +29,11 @@ from sensiservo.vision.extract import extract
 from sensiservo.vision.nominal import nominal_camera
 
 DATA = Path("/usr/share/visp-images-data/ViSP-images/mire-2")
-REF = Path(__file__).resolve().parents[1] / "tests" / "data" / "mire2_corners.json"
+REFS = {
+    "dots": Path(__file__).resolve().parents[1] / "tests" / "data" / "mire2_corners.json",
+    "visp": Path(__file__).resolve().parents[1] / "tests" / "data" / "mire2_visp_corners.json",
+}
+REF = REFS["dots"]
 
 
 def frame_class(gray: np.ndarray, corners: np.ndarray, d_px: float = 4.0, step_gray: float = 40.0) -> str:
@@ -60,27 +66,35 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--step", type=int, default=1, help="every n-th frame")
     ap.add_argument("--wrong-px", type=float, default=3.0)
+    ap.add_argument("--reference", choices=sorted(REFS), default="dots", help="the reference corners measured against")
     a = ap.parse_args()
     if not DATA.is_dir():
         raise SystemExit(f"{DATA} is missing: apt-get install visp-images-data")
-    ref = json.loads(REF.read_text())["frames"]
+    ref = json.loads(REFS[a.reference].read_text())["frames"]
+    # the frame classes are always judged at the dot reference's corners (it exists in clutter
+    # frames too), so both references split the frames alike
+    dots = json.loads(REFS["dots"].read_text())["frames"]
     outcome: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
     errs: dict[str, list] = collections.defaultdict(list)
+    offs: dict[str, list] = collections.defaultdict(list)  # finder - reference, (4, 2) a frame
     for key, corners in sorted(ref.items()):
         if corners is None or int(key) % a.step:
             continue
         g = cv2.imread(str(DATA / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
         r = np.asarray(corners)
         ex = extract(g, nominal_camera(g.shape[1], g.shape[0]))
-        cls = frame_class(g, r)
+        cls = frame_class(g, np.asarray(dots[key]) if dots.get(key) is not None else r)
         if not ex.found:
             res = ex.reason.split(":")[0]
         else:
-            e = min((np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - r, axis=1) for k in range(4)), key=np.max)
+            d = min((np.roll(ex.corners_px, -k, axis=0) - r for k in range(4)), key=lambda d: np.linalg.norm(d, axis=1).max())
+            e = np.linalg.norm(d, axis=1)
             res = "wrong" if e.max() > a.wrong_px else "found"
             if res == "found":
                 errs["all"].append(e)
                 errs[cls].append(e)
+                offs["all"].append(d)
+                offs[cls].append(d)
         outcome["all"][res] += 1
         outcome[cls][res] += 1
     for cls in ("all", "isolated", "clutter"):
@@ -88,10 +102,12 @@ def main() -> None:
         n = sum(o.values())
         if not n:
             continue
-        print(f"mire-2, {cls}: {n} frames with a reference; " + ", ".join(f"{k} {v} ({v / n:.0%})" for k, v in o.most_common()))
+        print(f"mire-2, {cls}: {n} frames with a {a.reference} reference; " + ", ".join(f"{k} {v} ({v / n:.0%})" for k, v in o.most_common()))
         if errs[cls]:
             e = np.concatenate(errs[cls])
             print(f"  corner error vs reference (found frames): median {np.median(e):.3f} px, p90 {np.percentile(e, 90):.3f} px, max {e.max():.3f} px")
+            m = np.mean(offs[cls], axis=0)
+            print("  mean offset finder - reference (dx, dy) per reference corner: " + ", ".join(f"({x:+.2f}, {y:+.2f})" for x, y in m))
 
 
 if __name__ == "__main__":

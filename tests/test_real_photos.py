@@ -96,3 +96,48 @@ def test_mire2_detection_rate_and_accuracy():
     # -0.3) px (docs/vision.md); the synthetic photographs measure the accuracy exactly
     e = np.concatenate(errs)
     assert np.median(e) < 1.0 and np.percentile(e, 90) < 1.6, (np.median(e), np.percentile(e, 90))
+
+
+VISP_REF = Path(__file__).parent / "data" / "mire2_visp_corners.json"
+
+
+def _frame_class():
+    """scripts/vision_real.py's frame_class (the frame split of the measured numbers)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("vision_real", Path(__file__).parents[1] / "scripts" / "vision_real.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.frame_class
+
+
+@pytest.mark.skipif(not MIRE2.is_dir(), reason=f"{MIRE2} is missing (Debian package visp-images-data)")
+@pytest.mark.skipif(not VISP_REF.is_file(), reason=f"{VISP_REF.name} is missing (scripts/mire2_visp_reference.py writes it)")
+def test_mire2_isolated_accuracy_against_the_visp_edge_reference():
+    """The isolated frames of every 10th mire-2 frame against ViSP's moving-edges reference
+    (tests/data/mire2_visp_corners.json, committed: this test never builds ViSP); the frame
+    classes are judged at the dot reference's corners, as scripts/vision_real.py does. The
+    reference's own error on synthetic photographs is median 0.13 / p90 0.34 px
+    (scripts/mire2_visp_reference.py --validate 200; docs/vision.md)."""
+    frame_class = _frame_class()
+    me = json.loads(VISP_REF.read_text())["frames"]
+    dots = json.loads(REF.read_text())["frames"]
+    cam = nominal_camera(384, 288)
+    keys = [k for k in sorted(me) if me[k] is not None and dots.get(k) is not None and int(k) % 10 == 0]
+    iso, found, errs = 0, 0, []
+    for key in keys:
+        g = cv2.imread(str(MIRE2 / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
+        if frame_class(g, np.asarray(dots[key])) != "isolated":
+            continue
+        iso += 1
+        ex = extract(g, cam)
+        if not ex.found:
+            continue
+        r = np.asarray(me[key])
+        e = min((np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - r, axis=1) for k in range(4)), key=np.max)
+        assert e.max() < 3.0, (key, e)
+        found += 1
+        errs.append(e)
+    assert iso == 6 and found >= 5, (iso, found)  # measured 6 of 6
+    # measured median 0.301 px (p90 0.549): the bound leaves ~20 % for the finder's changes
+    assert np.median(np.concatenate(errs)) <= 0.36, np.median(np.concatenate(errs))

@@ -1,35 +1,44 @@
 // Corners of a dark quadrilateral measured by ViSP's moving-edges line tracker (vpMeLine): an
-// edge-based reference written by ViSP, not by sensiservo (scripts/mire2_visp_reference.py).
+// edge-based reference written by ViSP, not by sensiservo (scripts/mire2_visp_reference.py,
+// which documents the settings and their validation).
 //
-//   mire2_me_reference RANGE SAMPLE_STEP THRESHOLD MASK_SIZE TRACKS MIN_SITES < frames.txt
+//   mire2_me_reference RANGE SAMPLE_STEP MIN_CONTRAST MASK_SIZE TRACKS MIN_SITES UPSAMPLE < frames.txt
+//
+// RANGE, SAMPLE_STEP: px of the input image; MIN_CONTRAST: grey levels (the likelihood
+// threshold is derived from it); MASK_SIZE: odd, px of the tracked (upsampled) image; TRACKS:
+// vpMeLine::track calls after initTracking; MIN_SITES: good sites a side needs; UPSAMPLE: the
+// image is tracked UPSAMPLE times larger (ViSP's bilinear vpImageTools::resize), because a
+// vpMeSite lands on whole pixels of the tracked image.
 //
 // frames.txt: one frame a line, "ID PATH x0 y0 x1 y1 x2 y2 x3 y3": an image file ViSP reads
 // (PGM here) and an initial guess of its 4 corners in order around the quadrilateral, in the
 // project's pixel convention (x = column, y = row, pixel centres at integers).
 //
 // Per frame and side k (corner k -> corner k+1), a vpMeLine is initialised on the middle of
-// the side (initTracking from two points at MARGIN of its length from each end), tracked
-// TRACKS times on the same image (vpMeLine::track: each site re-sought along the normal,
-// ViSP's robust Tukey line fit, extremity seeking, re-sampling), then the sites that left a band
-// around the initial side are dropped and the line refitted (vpMeLine::leastSquare) so that no
-// site near a corner or beyond it (where the other side's edge is) pulls the line. Corner k is
-// vpMeLine::intersection of the lines of sides k-1 and k.
+// the side (initTracking from two points at MARGIN of its length from each end, the first
+// search over the whole range), tracked TRACKS times on the same image (vpMeLine::track),
+// then the sites outside a band around the initial side's middle are dropped (extremity
+// seeking adds some towards the corners, where the other side's edge is) and the line refitted
+// (vpMeLine::leastSquare: ViSP's Tukey-weighted fit). Corner k is vpMeLine::intersection of
+// the lines of sides k-1 and k.
 //
 // Coordinates. vpImage<unsigned char> I[i][j] is row i, column j; vpImagePoint(i, j) and the
-// line a i + b j + c = 0 are in (row, column), the pixel (i, j) addressed by its integer
-// index. The input (x, y) goes in as (i, j) = (y, x) and the output is given back as
-// (x, y) = (j, i), with no offset added: whatever half-pixel convention the tracker's
-// arithmetic implies (vpMeSite truncates a query position (int) to the pixel it convolves but
-// keeps the untruncated position as the site's) is left in the output and measured by the
-// validation on images with exact corners (scripts/mire2_visp_reference.py --validate).
+// line a i + b j + c = 0 are in (row, column). The input (x, y) goes in as (i, j) = (y, x)
+// (through x' = (x + 0.5) UPSAMPLE - 0.5, the resize's mapping of pixel centres) and comes
+// back as (x, y) = (j, i) the same way, with no other offset: the tracker's own half-pixel
+// convention (vpMeSite convolves the pixel (int) of its query position but keeps the
+// untruncated position, so a site sits on average +0.5 tracked px from the edge in i and j)
+// is left in the output; the driver measures it on images with exact corners and removes it.
 //
-// Output: one JSON object a line per frame:
+// Output: a first JSON line {"visp_version", "threshold", "range"} (the latter two in tracked
+// px), then one JSON object a line per frame:
 //   {"id": ..., "corners": [[x, y] x 4] or null, "reason": null or why,
 //    "sites": [good sites per side after the final fit], "lines": [[a, b, c] per side]}
-// A side with fewer than MIN_SITES good sites, a tracking exception, or parallel lines gives
-// corners null with the reason.
+// ("lines" in the tracked image's (i, j)). A side with fewer than MIN_SITES good sites, a
+// tracking exception (ViSP's "not enough point"), or parallel lines make corners null with
+// the reason.
 //
-// Built by sensiservo.bench.visp_binary("mire2_me_reference.cpp") with
+// Built by sensiservo.bench.visp_binary("scripts/visp/mire2_me_reference.cpp" as a path) with
 //   g++ -O2 mire2_me_reference.cpp $(pkg-config --cflags --libs visp)
 
 #include <visp3/core/vpConfig.h>
