@@ -23,6 +23,7 @@ edges is not a marker.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -96,7 +97,7 @@ def marker_cells(family: str, marker_id: int) -> np.ndarray:
 @lru_cache(maxsize=None)
 def _detector(family: str) -> cv2.aruco.ArucoDetector:
     p = cv2.aruco.DetectorParameters()
-    # No OpenCV refinement: the edge-line fit below replaces it (docs/vision.md#markers).
+    # No OpenCV refinement: the edge-line and pattern fits below replace it (docs/vision.md#markers).
     p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
     return cv2.aruco.ArucoDetector(dictionary(family), p)
 
@@ -108,6 +109,221 @@ def _refine_params(corners_px: np.ndarray, cells: int) -> RefineParams:
     cell = side / cells
     W = float(np.clip(0.9 * cell, 2.0, 8.0))
     return RefineParams(profile_halfwidth_px=W, centroid_halfwidth_px=min(4.0, W / 2), corner_margin_px=min(12.0, cell), min_side_px=2.0 * cells)
+
+
+def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """The 3 x 3 homography (``h33 = 1``) taking the 4 points ``src`` (4, 2) to ``dst`` (4, 2).
+
+    >>> H = _homography(np.array([[0.0, 0], [1, 0], [1, 1], [0, 1]]), np.array([[2.0, 1], [4, 1], [4, 3], [2, 3]]))
+    >>> np.round(H, 12).tolist()
+    [[2.0, 0.0, 2.0], [0.0, 2.0, 1.0], [0.0, 0.0, 1.0]]
+    """
+    A = np.zeros((8, 8))
+    b = np.empty(8)
+    for k, ((x, y), (u, v)) in enumerate(zip(np.asarray(src, float), np.asarray(dst, float))):
+        A[2 * k] = (x, y, 1, 0, 0, 0, -u * x, -u * y)
+        A[2 * k + 1] = (0, 0, 0, x, y, 1, -v * x, -v * y)
+        b[2 * k], b[2 * k + 1] = u, v
+    return np.append(np.linalg.solve(A, b), 1.0).reshape(3, 3)
+
+
+def _apply_homography(H: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``H`` applied to the points ``(x, y)`` (arrays), element-wise (no BLAS call: on a
+    loaded machine OpenBLAS's threads, woken for a (N, 3) product, cost more than the product)."""
+    iz = 1.0 / (H[2, 0] * x + H[2, 1] * y + H[2, 2])
+    return (H[0, 0] * x + H[0, 1] * y + H[0, 2]) * iz, (H[1, 0] * x + H[1, 1] * y + H[1, 2]) * iz
+
+
+def _gram(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A^T A`` and ``A^T b`` by ``cv2.gemm`` (see :func:`_apply_homography` for why not NumPy's)."""
+    return cv2.gemm(A, A, 1.0, None, 0.0, flags=cv2.GEMM_1_T), cv2.gemm(A, b[:, None], 1.0, None, 0.0, flags=cv2.GEMM_1_T).ravel()
+
+
+@dataclass(frozen=True)
+class PatternParams:
+    """Tuning of :func:`_fit_pattern`."""
+
+    outside_px: float = 3.0  # the fit's pixels reach this far outside the marker (at most half a cell: the quiet zone)
+    max_sigma_px: float = 3.0  # the blur the model may take
+    tone_degree: int = 2  # grey level = polynomial of this degree in the blurred white coverage (gamma)
+    light_degree: int = 2  # ... whose coefficients are polynomials of this degree in (u, v) (gradient, vignetting)
+    max_pixels: int = 12000  # a larger marker's pixels are thinned to about this many (a lattice)
+    max_samples: int = 90000  # render samples (pixels x supersampling^2), at most
+    max_iterations: int = 20
+    step_tol_px: float = 0.005  # converged when no corner moves further in a step
+    max_shift_cells: float = 1.0  # a corner moved further from its start (in cells): a wrong basin
+    min_contrast_gray: float = 10.0  # fitted white - black level at the marker's centre, at least
+    max_rms_ratio: float = 0.25  # residual rms / contrast, at most: the decoded pattern explains the image
+
+
+@dataclass(frozen=True)
+class PatternFit:
+    """The result of :func:`_fit_pattern`: ``corners_xy`` (4, 2) on the normalized plane."""
+
+    ok: bool
+    why: str
+    corners_xy: np.ndarray | None = None
+    sigma_px: float = float("nan")  # the fitted blur
+    contrast_gray: float = float("nan")
+    rms_gray: float = float("nan")
+    iterations: int = 0
+
+
+def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cells: np.ndarray, p: PatternParams = PatternParams()) -> PatternFit:
+    """The marker's corners from its whole pattern: a model image of the decoded marker fitted
+    to ``gray_f`` by Levenberg-Marquardt from the corners ``corners_px`` (distorted px, printed
+    order, within ~2 px).
+
+    Why: the edge-line fit (:func:`sensiservo.vision.refine.refine`) uses only the outer edges,
+    each profile only as far as the border cell is wide; under blur (1-1.5 px on a 5 px cell),
+    a tone curve (gamma: the blurred step is no longer symmetric, its derivative centroid moves
+    towards the dark or bright side, up to 0.6 px at the corners) and noise, its corners were
+    the worst of docs/vision.md's synthetic photographs. The model has every edge of every cell:
+
+    - the marker plane, in cells ``[0, n]^2`` (``cells``: True = black, border included), maps
+      to the normalized image plane by the homography of the 4 corners (exact under perspective;
+      the pixels are undistorted by ``camera``, so the lens is followed);
+    - each pixel's white coverage ``C`` is the pattern (bilinear texels, edges on texel
+      boundaries: a ramp symmetric about the true edge) averaged over supersamples of the pixel,
+      then blurred by a Gaussian of fitted ``sigma`` (the optics);
+    - the grey level is a polynomial in ``C`` (degree ``tone_degree``: the tone curve) whose
+      coefficients are polynomials in the pixel position (``light_degree``: lighting gradient,
+      vignetting); being linear, they are solved for at each step (variable projection).
+
+    The unknowns are the 4 corners and ``sigma``; the Jacobian is the model's image gradient
+    times each corner's displacement field (sigma's by a finite difference), and every step is
+    accepted on the exact residual. ``ok`` False (with ``why``) when it does not converge, a
+    corner moves more than ``max_shift_cells``, the fitted contrast is below
+    ``min_contrast_gray`` or the residual above ``max_rms_ratio`` of it: the image is not this
+    pattern there.
+    """
+    n = cells.shape[0]
+    f = 0.5 * (camera.fx + camera.fy)
+    c_px = np.asarray(corners_px, dtype=float).reshape(4, 2)
+    side = float(np.min(np.linalg.norm(c_px - np.roll(c_px, -1, axis=0), axis=1)))
+    cell_px = side / n
+    out_px = min(p.outside_px, 0.5 * cell_px)
+    halo = int(math.ceil(3 * p.max_sigma_px)) + 1  # rendered round the fitted pixels, for the blur
+    h_img, w_img = gray_f.shape
+    lo = np.maximum(np.floor(c_px.min(axis=0) - out_px - halo).astype(int), 0)
+    hi = np.minimum(np.ceil(c_px.max(axis=0) + out_px + halo).astype(int) + 1, [w_img, h_img])
+    w, h = (int(v) for v in hi - lo)
+    S = int(np.clip(math.floor(math.sqrt(p.max_samples / (w * h))), 1, 4))  # supersampling per axis
+    # the fitted pixels: within the marker grown by out_px (from the start; fixed, so the cost is smooth)
+    U, V = np.meshgrid(np.arange(lo[0], hi[0], dtype=float), np.arange(lo[1], hi[1], dtype=float))
+    centre = c_px.mean(axis=0)
+    mask = np.ones((h, w), dtype=bool)
+    for j in range(4):
+        a, b = c_px[j], c_px[(j + 1) % 4]
+        t = (b - a) / np.linalg.norm(b - a)
+        nrm = np.array([t[1], -t[0]])
+        if nrm @ (centre - a) > 0:
+            nrm = -nrm
+        mask &= (U - a[0]) * nrm[0] + (V - a[1]) * nrm[1] <= out_px
+    k = int(math.ceil(math.sqrt(mask.sum() / p.max_pixels)))
+    if k > 1:  # thin a large marker to a lattice of its pixels (the rendering stays whole)
+        mask &= ((U.astype(int) + 3 * V.astype(int)) % (k * k)) == 0
+    npx = int(mask.sum())
+    if npx < 50:
+        return PatternFit(False, "too few pixels")
+    obs = np.ascontiguousarray(gray_f[lo[1] : hi[1], lo[0] : hi[0]][mask], dtype=np.float64)
+    du, dv = (U[mask] - centre[0]) / side, (V[mask] - centre[1]) / side
+    light = [du**i * dv**j for d in range(p.light_degree + 1) for i, j in ((d - j, j) for j in range(d + 1))]
+    nl = len(light)
+    # the supersamples of the rendered window, undistorted once
+    su = lo[0] + (np.arange(w * S) + 0.5) / S - 0.5
+    sv = lo[1] + (np.arange(h * S) + 0.5) / S - 0.5
+    SU, SV = np.meshgrid(su, sv)
+    sxy = camera.normalize(np.column_stack([SU.ravel(), SV.ravel()]))
+    sx, sy = sxy[:, 0].copy(), sxy[:, 1].copy()
+    pxy = camera.normalize(np.column_stack([U[mask], V[mask]]))  # the fitted pixels' centres
+    px, py = pxy[:, 0].copy(), pxy[:, 1].copy()
+    K = max(2, int(round(cell_px * S)))  # texels per cell: a texel ~ a supersample
+    white = np.pad(~cells, 1, constant_values=True).astype(np.float32)  # one cell of quiet zone round it
+    T = np.kron(white, np.ones((K, K), np.float32))
+    square = np.array([[0.0, 0.0], [n, 0.0], [n, n], [0.0, n]])
+    ks = 2 * halo + 1
+
+    def render(q: np.ndarray, sigma: float) -> np.ndarray:
+        """The blurred white coverage of the rendered window for corners ``q`` (normalized x f)."""
+        X, Y = _apply_homography(_homography(q / f, square), sx, sy)
+        mx = ((X + 1.0) * K - 0.5).astype(np.float32).reshape(h * S, w * S)
+        my = ((Y + 1.0) * K - 0.5).astype(np.float32).reshape(h * S, w * S)
+        C = cv2.remap(T, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        if S > 1:
+            C = C.reshape(h, S, w, S).mean(axis=(1, 3))
+        return cv2.GaussianBlur(C, (ks, ks), sigma, borderType=cv2.BORDER_REPLICATE)
+
+    def tone(C: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The residual of the best grey levels for coverage ``C`` (fitted pixels), the
+        coefficients, and the model's derivative d(grey)/dC per pixel."""
+        Cm = C[mask].astype(np.float64)
+        B = np.column_stack([t * Cm**e for e in range(p.tone_degree + 1) for t in light])
+        BtB, Bty = _gram(B, obs)
+        coef = np.linalg.solve(BtB + 1e-9 * np.trace(BtB) / len(BtB) * np.eye(len(BtB)), Bty)
+        r = obs - cv2.gemm(B, coef[:, None], 1.0, None, 0.0).ravel()
+        dg = sum(e * Cm ** (e - 1) * sum(coef[e * nl + i] * light[i] for i in range(nl)) for e in range(1, p.tone_degree + 1))
+        return r, coef, dg
+
+    q0 = camera.normalize(c_px) * f
+    theta = np.append(q0.ravel(), 1.0)  # corners (normalized x f: ~px) and sigma
+    C = render(q0, theta[8])
+    r, coef, dg = tone(C)
+    cost = float(np.sum(r * r))
+    lam = 1e-3
+    converged = False
+    it = 0
+    for it in range(1, p.max_iterations + 1):
+        q = theta[:8].reshape(4, 2)
+        # d(pixel)/d(corner): the displacement of the image of a fixed plane point
+        H = _homography(q / f, square)
+        mxp, myp = _apply_homography(H, px, py)  # the fitted pixels' plane points
+        gy, gx = np.gradient(C)
+        gxm, gym = gx[mask].astype(np.float64), gy[mask].astype(np.float64)
+        J = np.empty((npx, 9))
+        Hi = np.linalg.inv(H)
+        for j in range(8):
+            dq = q.copy().ravel()
+            dq[j] += 1e-3
+            ex, ey = _apply_homography(np.linalg.inv(_homography(dq.reshape(4, 2) / f, square)), mxp, myp)
+            bx, by = _apply_homography(Hi, mxp, myp)
+            # model(u) = g(C(u - d)): d(model)/d(corner) = -g' grad C . d  (d in px per px of the corner)
+            J[:, j] = -dg * (gxm * (ex - bx) + gym * (ey - by)) * (f / 1e-3)
+        ds = 0.02
+        r_s, _, _ = tone(render(q, theta[8] + ds))
+        J[:, 8] = (r - r_s) / ds  # J = d(model)/d(theta) = -d(r)/d(theta)
+        JtJ, Jtr = _gram(J, r)
+        while True:
+            delta = np.linalg.solve(JtJ + lam * np.diag(np.diag(JtJ) + 1e-12), Jtr)
+            t2 = theta + delta
+            t2[8] = float(np.clip(t2[8], 0.05, p.max_sigma_px))
+            C2 = render(t2[:8].reshape(4, 2), t2[8])
+            r2, coef2, dg2 = tone(C2)
+            cost2 = float(np.sum(r2 * r2))
+            if cost2 <= cost:
+                theta, C, r, coef, dg, cost = t2, C2, r2, coef2, dg2, cost2
+                lam = max(lam / 10, 1e-7)
+                break
+            lam *= 10
+            if lam > 1e4:
+                break
+        if lam > 1e4 or np.abs(delta[:8]).max() < p.step_tol_px:
+            converged = True  # a step too small to matter, or none that lowers the cost: a minimum
+            break
+    corners_xy = theta[:8].reshape(4, 2) / f
+    contrast = float(sum(coef[e * nl] for e in range(1, p.tone_degree + 1)))  # white - black at the centre
+    rms = math.sqrt(cost / npx)
+    res = PatternFit(True, "", corners_xy, float(theta[8]), contrast, rms, it)
+    shift = float(np.max(np.linalg.norm(camera.project(corners_xy) - c_px, axis=1)))
+    if not converged:
+        return PatternFit(False, "no convergence", *list(res.__dict__.values())[2:])
+    if shift > p.max_shift_cells * cell_px:
+        return PatternFit(False, f"a corner moved {shift:.1f} px", *list(res.__dict__.values())[2:])
+    if not contrast >= p.min_contrast_gray:
+        return PatternFit(False, f"contrast {contrast:.1f} < {p.min_contrast_gray}", *list(res.__dict__.values())[2:])
+    if rms > p.max_rms_ratio * contrast:
+        return PatternFit(False, f"residual {rms:.1f} > {p.max_rms_ratio} x contrast {contrast:.1f}", *list(res.__dict__.values())[2:])
+    return res
 
 
 def detect_markers(image: np.ndarray, family: str = "tag36h11", camera: Camera | None = None) -> list[Marker]:
@@ -130,8 +346,10 @@ def detect_markers(image: np.ndarray, family: str = "tag36h11", camera: Camera |
     for c, i in zip(corners, ids.ravel()):
         c0 = np.asarray(c, dtype=float).reshape(4, 2)
         r = refine(gray_f, cam, c0, _refine_params(c0, cells), ransac=True)
-        if r.ok:
-            out.append(Marker(family, int(i), cam.project(r.corners_xy)))
+        if not r.ok:
+            continue
+        fit = _fit_pattern(gray_f, cam, cam.project(r.corners_xy), marker_cells(family, int(i)))
+        out.append(Marker(family, int(i), cam.project(fit.corners_xy if fit.ok else r.corners_xy)))
     return sorted(out, key=lambda m: m.id)
 
 
