@@ -24,7 +24,7 @@ edges is not a marker.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import cv2
@@ -183,6 +183,9 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
     - the marker plane, in cells ``[0, n]^2`` (``cells``: True = black, border included), maps
       to the normalized image plane by the homography of the 4 corners (exact under perspective;
       the pixels are undistorted by ``camera``, so the lens is followed);
+    - (the grid is the printed one: uniform cells. A marker image whose side is not a multiple
+      of its cells has cells of unequal width, OpenCV rounding them to whole pixels; printed
+      as it is, its corners come out up to ~0.9 of its pixels off: docs/vision.md#markers)
     - each pixel's white coverage ``C`` is the pattern (bilinear texels, edges on texel
       boundaries: a ramp symmetric about the true edge) averaged over supersamples of the pixel,
       then blurred by a Gaussian of fitted ``sigma`` (the optics);
@@ -190,9 +193,9 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
       coefficients are polynomials in the pixel position (``light_degree``: lighting gradient,
       vignetting); being linear, they are solved for at each step (variable projection).
 
-    The unknowns are the 4 corners and ``sigma``; the Jacobian is the model's image gradient
-    times each corner's displacement field (sigma's by a finite difference), and every step is
-    accepted on the exact residual. ``ok`` False (with ``why``) when it does not converge, a
+    The unknowns are the 4 corners and ``sigma``; the Jacobian is by forward differences of the
+    residual (each re-solving the grey levels: the Jacobian of the projected problem), and a
+    step is taken only if it lowers the residual. ``ok`` False (with ``why``) when it does not converge, a
     corner moves more than ``max_shift_cells``, the fitted contrast is below
     ``min_contrast_gray`` or the residual above ``max_rms_ratio`` of it: the image is not this
     pattern there.
@@ -254,54 +257,44 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
             C = C.reshape(h, S, w, S).mean(axis=(1, 3))
         return cv2.GaussianBlur(C, (ks, ks), sigma, borderType=cv2.BORDER_REPLICATE)
 
-    def tone(C: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The residual of the best grey levels for coverage ``C`` (fitted pixels), the
-        coefficients, and the model's derivative d(grey)/dC per pixel."""
+    def tone(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The residual of the best grey levels for coverage ``C`` (fitted pixels), and their
+        coefficients (``coef[e * nl + i]``: of ``C**e`` times the i-th lighting monomial)."""
         Cm = C[mask].astype(np.float64)
         B = np.column_stack([t * Cm**e for e in range(p.tone_degree + 1) for t in light])
         BtB, Bty = _gram(B, obs)
         coef = np.linalg.solve(BtB + 1e-9 * np.trace(BtB) / len(BtB) * np.eye(len(BtB)), Bty)
-        r = obs - cv2.gemm(B, coef[:, None], 1.0, None, 0.0).ravel()
-        dg = sum(e * Cm ** (e - 1) * sum(coef[e * nl + i] * light[i] for i in range(nl)) for e in range(1, p.tone_degree + 1))
-        return r, coef, dg
+        return obs - cv2.gemm(B, coef[:, None], 1.0, None, 0.0).ravel(), coef
 
     q0 = camera.normalize(c_px) * f
     theta = np.append(q0.ravel(), 1.0)  # corners (normalized x f: ~px) and sigma
     C = render(q0, theta[8])
-    r, coef, dg = tone(C)
+    r, coef = tone(C)
     cost = float(np.sum(r * r))
     lam = 1e-3
     converged = False
     it = 0
     for it in range(1, p.max_iterations + 1):
         q = theta[:8].reshape(4, 2)
-        # d(pixel)/d(corner): the displacement of the image of a fixed plane point
-        H = _homography(q / f, square)
-        mxp, myp = _apply_homography(H, px, py)  # the fitted pixels' plane points
-        gy, gx = np.gradient(C)
-        gxm, gym = gx[mask].astype(np.float64), gy[mask].astype(np.float64)
-        J = np.empty((npx, 9))
-        Hi = np.linalg.inv(H)
-        for j in range(8):
-            dq = q.copy().ravel()
-            dq[j] += 1e-3
-            ex, ey = _apply_homography(np.linalg.inv(_homography(dq.reshape(4, 2) / f, square)), mxp, myp)
-            bx, by = _apply_homography(Hi, mxp, myp)
-            # model(u) = g(C(u - d)): d(model)/d(corner) = -g' grad C . d  (d in px per px of the corner)
-            J[:, j] = -dg * (gxm * (ex - bx) + gym * (ey - by)) * (f / 1e-3)
-        ds = 0.02
-        r_s, _, _ = tone(render(q, theta[8] + ds))
-        J[:, 8] = (r - r_s) / ds  # J = d(model)/d(theta) = -d(r)/d(theta)
+        # forward differences: each re-solves the grey levels, so the Jacobian is that of the
+        # projected residual (variable projection; the lighting polynomial can mimic part of
+        # an edge's move, which a Jacobian of the model alone would count as a move)
+        J = np.zeros((npx, 9))
+        hstep = 0.02
+        for j in range(9):
+            t2 = theta.copy()
+            t2[j] += hstep
+            J[:, j] = (r - tone(render(t2[:8].reshape(4, 2), t2[8]))[0]) / hstep  # d(model)/d(theta) = -d(r)/d(theta)
         JtJ, Jtr = _gram(J, r)
         while True:
             delta = np.linalg.solve(JtJ + lam * np.diag(np.diag(JtJ) + 1e-12), Jtr)
             t2 = theta + delta
             t2[8] = float(np.clip(t2[8], 0.05, p.max_sigma_px))
             C2 = render(t2[:8].reshape(4, 2), t2[8])
-            r2, coef2, dg2 = tone(C2)
+            r2, coef2 = tone(C2)
             cost2 = float(np.sum(r2 * r2))
             if cost2 <= cost:
-                theta, C, r, coef, dg, cost = t2, C2, r2, coef2, dg2, cost2
+                theta, r, coef, cost = t2, r2, coef2, cost2
                 lam = max(lam / 10, 1e-7)
                 break
             lam *= 10
@@ -316,13 +309,13 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
     res = PatternFit(True, "", corners_xy, float(theta[8]), contrast, rms, it)
     shift = float(np.max(np.linalg.norm(camera.project(corners_xy) - c_px, axis=1)))
     if not converged:
-        return PatternFit(False, "no convergence", *list(res.__dict__.values())[2:])
+        return replace(res, ok=False, why="no convergence")
     if shift > p.max_shift_cells * cell_px:
-        return PatternFit(False, f"a corner moved {shift:.1f} px", *list(res.__dict__.values())[2:])
+        return replace(res, ok=False, why=f"a corner moved {shift:.1f} px")
     if not contrast >= p.min_contrast_gray:
-        return PatternFit(False, f"contrast {contrast:.1f} < {p.min_contrast_gray}", *list(res.__dict__.values())[2:])
+        return replace(res, ok=False, why=f"contrast {contrast:.1f} < {p.min_contrast_gray}")
     if rms > p.max_rms_ratio * contrast:
-        return PatternFit(False, f"residual {rms:.1f} > {p.max_rms_ratio} x contrast {contrast:.1f}", *list(res.__dict__.values())[2:])
+        return replace(res, ok=False, why=f"residual {rms:.1f} > {p.max_rms_ratio} x contrast {contrast:.1f}")
     return res
 
 
