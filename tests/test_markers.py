@@ -41,16 +41,31 @@ def the_marker(img, target, camera=CAM):
 
 def test_canonical_marker_corners_on_the_pixel_grid():
     """A marker image pasted on a white canvas: its outer edges are the boundaries of pixels
-    40 and 199 (pixel centres at integers), so the corners are at 39.5 and 199.5 exactly."""
+    40 and 39 + side (pixel centres at integers), so the corners are at 39.5 and 39.5 + side
+    exactly. The side is a multiple of the marker's cells, so its cells are equal (a printed
+    marker's grid, which the pattern fit assumes)."""
     for family, mid in (("tag36h11", 11), ("tag16h5", 3), ("5x5_100", 42), ("aruco_original", 700)):
+        n = dictionary(family).markerSize + 2
+        side = n * round(160 / n)
         img = np.full((260, 300), 255, np.uint8)
-        img[40:200, 60:220] = cv2.aruco.generateImageMarker(dictionary(family), mid, 160)
+        img[40 : 40 + side, 60 : 60 + side] = cv2.aruco.generateImageMarker(dictionary(family), mid, side)
         (m,) = detect_markers(img, family)
         assert (m.family, m.id) == (family, mid)
-        np.testing.assert_allclose(m.corners_px, [[59.5, 39.5], [219.5, 39.5], [219.5, 199.5], [59.5, 199.5]], atol=0.02)
+        a, b = 39.5, 39.5 + side
+        np.testing.assert_allclose(m.corners_px, [[a + 20, a], [b + 20, a], [b + 20, b], [a + 20, b]], atol=0.02)
         # a quarter turn of the image: the printed top-left is now at the bottom-left of the image
         (r,) = detect_markers(np.ascontiguousarray(np.rot90(img)), family)  # (u, v) -> (v, W-1-u)
         np.testing.assert_allclose(r.corners_px, np.column_stack([m.corners_px[:, 1], 299 - m.corners_px[:, 0]]), atol=0.02)
+
+
+def test_unequal_cells_the_known_limit():
+    """A 160 px image of a 6-cell marker has cells of 26 and 27 px (OpenCV rounds them): its
+    inner edges are up to 0.5 px off a uniform grid. Blurred (1.5 px), the pattern fit (which
+    assumes a uniform grid) puts the corners ~0.5 px off (docs/vision.md#markers); never 1 px."""
+    img = np.full((260, 300), 255, np.uint8)
+    img[40:200, 60:220] = cv2.aruco.generateImageMarker(dictionary("tag16h5"), 3, 160)
+    (m,) = detect_markers(cv2.GaussianBlur(img, (0, 0), 1.5), "tag16h5")
+    assert np.abs(m.corners_px - [[59.5, 39.5], [219.5, 39.5], [219.5, 199.5], [59.5, 199.5]]).max() < 1.0
 
 
 def poses(rng, target, n):

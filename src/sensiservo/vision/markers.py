@@ -99,6 +99,11 @@ def _detector(family: str) -> cv2.aruco.ArucoDetector:
     p = cv2.aruco.DetectorParameters()
     # No OpenCV refinement: the edge-line and pattern fits below replace it (docs/vision.md#markers).
     p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
+    # A low-contrast blurred marker (a 25-40 grey-level step, blur 1-1.5 px) stays above the
+    # adaptive threshold's offset of 4 (OpenCV's 7 loses its border), and windows from 3 px
+    # (every 4 px up to 53) keep the small ones (docs/vision.md#markers: hard 72 % -> 92 % decoded).
+    p.adaptiveThreshConstant = 4.0
+    p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax, p.adaptiveThreshWinSizeStep = 3, 53, 4
     return cv2.aruco.ArucoDetector(dictionary(family), p)
 
 
@@ -147,8 +152,8 @@ class PatternParams:
     max_sigma_px: float = 3.0  # the blur the model may take
     tone_degree: int = 2  # grey level = polynomial of this degree in the blurred white coverage (gamma)
     light_degree: int = 2  # ... whose coefficients are polynomials of this degree in (u, v) (gradient, vignetting)
-    max_pixels: int = 12000  # a larger marker's pixels are thinned to about this many (a lattice)
-    max_samples: int = 90000  # render samples (pixels x supersampling^2), at most
+    max_pixels: int = 12000  # a larger marker's plateau pixels are thinned to a lattice of about this many
+    max_samples: int = 250000  # render samples (pixels x supersampling^2), at most
     max_iterations: int = 20
     step_tol_px: float = 0.005  # converged when no corner moves further in a step
     max_shift_cells: float = 1.0  # a corner moved further from its start (in cells): a wrong basin
@@ -223,24 +228,12 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
         if nrm @ (centre - a) > 0:
             nrm = -nrm
         mask &= (U - a[0]) * nrm[0] + (V - a[1]) * nrm[1] <= out_px
-    k = int(math.ceil(math.sqrt(mask.sum() / p.max_pixels)))
-    if k > 1:  # thin a large marker to a lattice of its pixels (the rendering stays whole)
-        mask &= ((U.astype(int) + 3 * V.astype(int)) % (k * k)) == 0
-    npx = int(mask.sum())
-    if npx < 50:
-        return PatternFit(False, "too few pixels")
-    obs = np.ascontiguousarray(gray_f[lo[1] : hi[1], lo[0] : hi[0]][mask], dtype=np.float64)
-    du, dv = (U[mask] - centre[0]) / side, (V[mask] - centre[1]) / side
-    light = [du**i * dv**j for d in range(p.light_degree + 1) for i, j in ((d - j, j) for j in range(d + 1))]
-    nl = len(light)
     # the supersamples of the rendered window, undistorted once
     su = lo[0] + (np.arange(w * S) + 0.5) / S - 0.5
     sv = lo[1] + (np.arange(h * S) + 0.5) / S - 0.5
     SU, SV = np.meshgrid(su, sv)
     sxy = camera.normalize(np.column_stack([SU.ravel(), SV.ravel()]))
     sx, sy = sxy[:, 0].copy(), sxy[:, 1].copy()
-    pxy = camera.normalize(np.column_stack([U[mask], V[mask]]))  # the fitted pixels' centres
-    px, py = pxy[:, 0].copy(), pxy[:, 1].copy()
     K = max(2, int(round(cell_px * S)))  # texels per cell: a texel ~ a supersample
     white = np.pad(~cells, 1, constant_values=True).astype(np.float32)  # one cell of quiet zone round it
     T = np.kron(white, np.ones((K, K), np.float32))
@@ -257,6 +250,21 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
             C = C.reshape(h, S, w, S).mean(axis=(1, 3))
         return cv2.GaussianBlur(C, (ks, ks), sigma, borderType=cv2.BORDER_REPLICATE)
 
+    q0 = camera.normalize(c_px) * f
+    k = int(math.ceil(math.sqrt(mask.sum() / p.max_pixels)))
+    if k > 1:
+        # a large marker: its pixels on a plateau (no edge within ~3 px at the start) only
+        # tell the grey levels: thinned to a lattice; those near an edge are all kept
+        gy, gx = np.gradient(render(q0, 1.0))
+        mask &= (np.hypot(gx, gy) > 0.01) | (((U.astype(int) + 3 * V.astype(int)) % (k * k)) == 0)
+    npx = int(mask.sum())
+    if npx < 50:
+        return PatternFit(False, "too few pixels")
+    obs = np.ascontiguousarray(gray_f[lo[1] : hi[1], lo[0] : hi[0]][mask], dtype=np.float64)
+    du, dv = (U[mask] - centre[0]) / side, (V[mask] - centre[1]) / side
+    light = [du**i * dv**j for d in range(p.light_degree + 1) for i, j in ((d - j, j) for j in range(d + 1))]
+    nl = len(light)
+
     def tone(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The residual of the best grey levels for coverage ``C`` (fitted pixels), and their
         coefficients (``coef[e * nl + i]``: of ``C**e`` times the i-th lighting monomial)."""
@@ -266,7 +274,6 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
         coef = np.linalg.solve(BtB + 1e-9 * np.trace(BtB) / len(BtB) * np.eye(len(BtB)), Bty)
         return obs - cv2.gemm(B, coef[:, None], 1.0, None, 0.0).ravel(), coef
 
-    q0 = camera.normalize(c_px) * f
     theta = np.append(q0.ravel(), 1.0)  # corners (normalized x f: ~px) and sigma
     C = render(q0, theta[8])
     r, coef = tone(C)
@@ -319,6 +326,12 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
     return res
 
 
+# Below this fitted blur the edge lines' corners are kept: a sharp step stays where it is under
+# any tone curve (the lines' bias needs blur), and the pattern model (texel ramps, a cost
+# piecewise linear in the corners) has its weakest minimum there.
+_SHARP_SIGMA_PX = 0.5
+
+
 def detect_markers(image: np.ndarray, family: str = "tag36h11", camera: Camera | None = None) -> list[Marker]:
     """The markers of ``family`` in ``image`` (grey, BGR or BGRA uint8), sorted by id.
 
@@ -339,10 +352,13 @@ def detect_markers(image: np.ndarray, family: str = "tag36h11", camera: Camera |
     for c, i in zip(corners, ids.ravel()):
         c0 = np.asarray(c, dtype=float).reshape(4, 2)
         r = refine(gray_f, cam, c0, _refine_params(c0, cells), ransac=True)
-        if not r.ok:
-            continue
-        fit = _fit_pattern(gray_f, cam, cam.project(r.corners_xy), marker_cells(family, int(i)))
-        out.append(Marker(family, int(i), cam.project(fit.corners_xy if fit.ok else r.corners_xy)))
+        # the pattern fit from the edge lines' corners, or where they failed (low contrast under
+        # blur: too few profiles show the edge) from OpenCV's (up to ~1 cell off)
+        fit = _fit_pattern(gray_f, cam, cam.project(r.corners_xy) if r.ok else c0, marker_cells(family, int(i)))
+        if fit.ok and not (r.ok and fit.sigma_px < _SHARP_SIGMA_PX):
+            out.append(Marker(family, int(i), cam.project(fit.corners_xy)))
+        elif r.ok:
+            out.append(Marker(family, int(i), cam.project(r.corners_xy)))
     return sorted(out, key=lambda m: m.id)
 
 
