@@ -268,12 +268,12 @@ def test_markers(condition, n):
 
 @needs_photos
 def test_no_markers_on_images_without_one():
-    for cond in ("isolated", "clutter"):
+    for cond in ("isolated", "clutter", "hard"):  # hard: the detector's lowered threshold offset sees the most there
         st = false_markers(cond, range(30))
         assert st.wrong == 0, st.seeds["wrong"]
 
 
-FLOOR = {  # measured on these seeds (finder of 2026-12-17: isolated 71/80 found, 1 wrong, median 0.098, max 0.69 px, >= 80 px 15/18; clutter 44/60, 3 wrong; hard 14/30, 1 wrong; markers isolated 56/60, median 0.089, max 0.619 px; hard 10/30, median 0.225, max 0.597 px)
+FLOOR = {  # measured on these seeds (finder of 2026-12-17: isolated 71/80 found, 1 wrong, median 0.098, max 0.69 px, >= 80 px 15/18; clutter 44/60, 3 wrong; hard 14/30, 1 wrong; markers before the pattern fit of 2026-12-18: isolated 56/60, median 0.089, max 0.619 px; hard 10/30, median 0.225, max 0.597 px; with it: isolated 59/60, median 0.019, max 0.232 px; hard 26/30, median 0.118, max 0.563 px)
     "isolated_rate": 0.85,  # issue target 0.95
     "isolated_wrong": 2,
     "isolated_max_px": 0.8,
@@ -282,10 +282,10 @@ FLOOR = {  # measured on these seeds (finder of 2026-12-17: isolated 71/80 found
     "clutter_wrong": 4,
     "hard_rate": 0.4,  # no target in the issue (all sides < 56 px, low contrast, blur, JPEG)
     "hard_wrong": 2,
-    "markers_isolated_rate": 0.9,
-    "markers_isolated_median_px": 0.3,  # = the issue's target
-    "markers_isolated_max_px": 0.7,  # issue target 0.6
-    "markers_hard_rate": 0.28,
-    "markers_hard_median_px": 0.3,  # = the issue's target
-    "markers_hard_max_px": 0.7,  # issue target 0.6
+    "markers_isolated_rate": 0.95,
+    "markers_isolated_median_px": 0.05,  # issue target 0.3
+    "markers_isolated_max_px": 0.4,  # issue target 0.6
+    "markers_hard_rate": 0.75,
+    "markers_hard_median_px": 0.2,  # issue target 0.3
+    "markers_hard_max_px": 0.6,  # = the issue's target (the edge lines' 0.597 on these seeds met it too)
 }
