@@ -10,9 +10,12 @@ about half a pixel inside the marker. Here they only seed a line fit of the mark
 edges (:func:`sensiservo.vision.refine.refine`: derivative-centroid edge points on profiles
 across each edge, undistorted, a straight line per edge on the normalized plane, the corners
 the intersections of adjacent lines), which is unbiased for any symmetric blur and follows the
-lens distortion when the camera is given. A marker whose edges do not fit (too little support
-or contrast, not straight) is dropped: a decoded pattern without four straight contrasted
-edges is not a marker.
+lens distortion when the camera is given. Their corners then start :func:`_fit_pattern`, a
+model image of the decoded pattern (every cell edge, blur, tone curve, lighting) fitted to
+the pixels, which removes the lines' bias under blur and a tone curve and averages the noise
+of small markers. Where the edge lines fail, the fit starts from OpenCV's corners and is the
+evidence (contrast, residual); a decoded pattern that neither the edge lines nor the pattern
+fit confirm is not a marker.
 
 >>> import numpy as np, cv2
 >>> img = np.full((240, 240), 255, np.uint8)
