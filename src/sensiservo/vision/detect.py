@@ -41,10 +41,19 @@ class DetectParams:
     canny_low: float | None = None  # None: automatic (from the estimated noise)
     canny_high: float | None = None
     canny_min_high: float = 40.0  # floor of the automatic high threshold (Sobel units)
+    # line segments: "hough" (Canny + cv2.HoughLinesP), "lsd" (cv2.LineSegmentDetector, on the
+    # pre-blurred image; segments shorter than ``lsd_min_length_px`` dropped) or "both"
+    segments: str = "hough"
+    # when nothing found with ``segments`` is the target, ``extract`` searches once more with
+    # these (None: not): the probabilistic Hough transform's walk along a line can eat the edge
+    # pixels of a side it crosses, so that a clear side gets no segment; LSD grows its segments
+    # from the gradient orientation instead, and finds it (ViSP mire-2: 8 of 82 isolated frames)
+    fallback_segments: str | None = "lsd"
     # Hough (cv2.HoughLinesP)
     hough_threshold: int = 30
     hough_min_length_px: float = 30.0
     hough_max_gap_px: float = 6.0
+    lsd_min_length_px: float = 10.0  # (of the input image)
     max_line_groups: int = 256
     corner_reach: float = 1.0  # a corner lies at most this x a group's covered extent beyond it
     max_quads: int = 50_000  # quadrilaterals from the corner graph (the first found)
@@ -64,6 +73,13 @@ class DetectParams:
     min_contrast_gray: float = 20.0  # a grey range (1-99 %) below this has no dark regions
     # ranking: grey levels compared this far each side of a candidate's sides
     evidence_step_px: float = 2.0
+
+
+    def __post_init__(self) -> None:
+        for name in ("segments", "fallback_segments"):
+            v = getattr(self, name)
+            if v not in ("hough", "lsd", "both") and not (v is None and name == "fallback_segments"):
+                raise ValueError(f"DetectParams.{name} must be 'hough', 'lsd' or 'both'{' or None' if name != 'segments' else ''}, not {v!r}")
 
 
 @dataclass
@@ -107,9 +123,16 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
     high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, 8.0 * noise)
     low = p.canny_low if p.canny_low is not None else 0.5 * high
     edges = cv2.Canny(blurred, low, high, L2gradient=True)
-    votes = max(10, int(round(p.hough_threshold / k)))
-    segs = cv2.HoughLinesP(edges, 1, np.pi / 360, votes, None, p.hough_min_length_px / k, p.hough_max_gap_px / k)
-    segs = np.zeros((0, 4)) if segs is None else np.asarray(segs, dtype=float).reshape(-1, 4)
+    found = []
+    if p.segments in ("lsd", "both"):
+        ls = _lsd().detect(blurred)[0]
+        ls = np.zeros((0, 4)) if ls is None else np.asarray(ls, dtype=float).reshape(-1, 4)
+        found.append(ls[np.hypot(ls[:, 2] - ls[:, 0], ls[:, 3] - ls[:, 1]) >= p.lsd_min_length_px / k])
+    if p.segments in ("hough", "both"):
+        votes = max(10, int(round(p.hough_threshold / k)))
+        hs = cv2.HoughLinesP(edges, 1, np.pi / 360, votes, None, p.hough_min_length_px / k, p.hough_max_gap_px / k)
+        found.append(np.zeros((0, 4)) if hs is None else np.asarray(hs, dtype=float).reshape(-1, 4))
+    segs = np.concatenate(found)
     segs = segs * k + 0.5 * (k - 1)  # working pixel i covers input pixels k i .. k i + k - 1
 
     min_area = p.min_area_frac * w * h
@@ -129,6 +152,16 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
     diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs), detect_scale=k)
     diag.update(n_line_groups=len(groups), n_candidates=len(cands), n_partial_regions=len(cut))
     return Detection(cands, cut, diag)
+
+
+_LSD = None
+
+
+def _lsd():
+    global _LSD
+    if _LSD is None:
+        _LSD = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
+    return _LSD
 
 
 def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24, scale: int = 1) -> np.ndarray:

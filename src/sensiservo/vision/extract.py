@@ -27,6 +27,7 @@ import functools
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from ..features import RECTANGLE_AREAS, FeatureSet
@@ -55,7 +56,8 @@ __all__ = [
 _STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams}
 # the extractor's edges are tested by their local contrast (a side of a real target is often
 # bordered by a thin light margin and then dark clutter: ``RefineParams.local_contrast_px``)
-_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.15, max_rms_px=1.5)}
+# and straight (``max_bow_px``: the tangent quadrilateral of a dark disc is no target)
+_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.15, max_rms_px=1.5, max_bow_px=0.5)}
 
 
 @dataclass(frozen=True, init=False)
@@ -137,8 +139,6 @@ def extract(
     gray = _checked_gray(image, camera, "extract")
     if previous is not None and (previous.n_points != 4):
         raise ValueError("extract: previous must be a 4-corner FeatureSet")
-    ip = p.identity
-
     gray_f = gray.astype(np.float32)
     found = detect(gray, camera, p.detect)
     verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1))
@@ -146,6 +146,23 @@ def extract(
         # the reduced search found nothing that holds: search the full resolution
         found = detect(gray, camera, dataclasses.replace(p.detect, max_detect_px=None))
         verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p)
+    ex = _choose(found, verified, rejected, cut_quads, gray_f, camera, p, previous, reference, t_start)
+    if ex.found or p.detect.fallback_segments in (None, p.detect.segments):
+        return ex
+    # the segments missed the target's sides (a probabilistic Hough transform's walk can eat a
+    # side's edge pixels; a line segment detector breaks a side whose outside changes into
+    # pieces): search once more with the other line detector
+    dp = dataclasses.replace(p.detect, segments=p.detect.fallback_segments, fallback_segments=None)
+    found = detect(gray, camera, dp)
+    verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1))
+    again = _choose(found, verified, rejected, cut_quads, gray_f, camera, p, previous, reference, t_start)
+    again.diagnostics["fallback_segments"] = dp.segments
+    return again
+
+
+def _choose(found, verified, rejected, cut_quads, gray_f, camera, p, previous, reference, t_start) -> Extraction:
+    """The target among the verified candidates of one search (``extract``'s steps 3-4)."""
+    ip = p.identity
     cands, cut = found.candidates, found.cut_regions
     diag = dict(found.diagnostics)
     diag["n_verified"] = len(verified)
@@ -158,8 +175,11 @@ def extract(
         verified = [v for k, v in enumerate(verified) if k not in frames]
         quads_px = [uv for k, uv in enumerate(quads_px) if k not in frames]
     # the ranking weight: the edge evidence, and how much of the inside is dark
-    weights = [r.edge_weight() * dark_share(gray_f, uv, r.inside_gray, r.outside_gray) for uv, (_, r) in zip(quads_px, verified)]
+    shares = [dark_share(gray_f, uv, r.inside_gray, r.outside_gray) for uv, (_, r) in zip(quads_px, verified)]
+    weights = [r.edge_weight() * ds for ds, (_, r) in zip(shares, verified)]
     order = rank([r.corners_xy for _, r in verified], camera, previous, ip, weights)
+    if ip.min_dark_share is not None and previous is None:
+        order = [k for k in order if shares[k] >= ip.min_dark_share]
     if previous is not None and verified and not order:
         if cut or cut_quads:
             return _fail("partly_out_of_view: no candidate near the previous features, a dark region touches the border", diag, t_start)
@@ -168,11 +188,17 @@ def extract(
     # the full refinement starts from the coarse lines (already within a few tenths of a px):
     # one pass, no RANSAC start
     full = dataclasses.replace(p.refine, refine_iterations=1) if p.refine.refine_iterations > 1 else p.refine
+    failed: list[np.ndarray] = []
     for k in order:
         cand, coarse_r = verified[k]
-        r = refine(gray_f, camera, camera.project(coarse_r.corners_xy), full, ransac=False)
+        if ip.skip_around_failed and any(_covers(quads_px[k], q) for q in failed):
+            # a quadrilateral round a better-ranked one that failed is that one merged with a
+            # neighbour (or its frame): not a fallback
+            continue
+        r = refine(gray_f, camera, quads_px[k], full, ransac=False)
         if not r.ok:
             last_why = r.why
+            failed.append(quads_px[k])
             continue
         corners_px = camera.project(r.corners_xy)
         inside = camera.in_image(corners_px, ip.border_margin_px)
@@ -199,6 +225,16 @@ def extract(
         why = why[:300]
         return _fail(f"not_found: {len(cands)} candidate quadrilateral(s), none with 4 supported edges ({why})", diag, t_start)
     return _fail("not_found: no dark quadrilateral in the image", diag, t_start)
+
+
+def _covers(outer: np.ndarray, inner: np.ndarray, share: float = 0.8, growth: float = 1.1) -> bool:
+    """Whether quadrilateral ``outer`` (px) holds at least ``share`` of ``inner``'s area and is
+    at least ``growth`` times larger."""
+    a_in, a_out = abs(poly_area(inner)), abs(poly_area(outer))
+    if a_out < growth * a_in or a_in <= 0:
+        return False
+    both, _ = cv2.intersectConvexConvex(np.asarray(outer, np.float32), np.asarray(inner, np.float32))
+    return both >= share * a_in
 
 
 def track(
@@ -239,7 +275,7 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
         return _fail("lost: non-finite guess", diag, t_start)
     if not np.all(camera.in_image(guess, margin)):
         return _fail("lost: the guessed corners are not all in the image", diag, t_start)
-    # tracking knows which quadrilateral is the target (the prediction): no light-strip test
+    # tracking knows which quadrilateral is the target (the prediction): no light-strip or bow test
     r = local_search(gray.astype(np.float32), camera, guess, _tracking_refine(p.refine), p.track)
     if not r.ok:
         return _fail(f"lost: {r.why}", diag, t_start)
@@ -271,6 +307,8 @@ def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: Extra
         r = refine(gray_f, camera, c.corners_px, coarse)
         if r.ok and (why := aspect_mismatch(r.corners_xy, ip)) is not None:
             r.ok, r.why = False, why
+        if r.ok and ip.min_darkness_gray is not None and not r.inside_gray <= r.outside_gray - ip.min_darkness_gray:
+            r.ok, r.why = False, f"not dark inside (grey {r.inside_gray:.0f} just inside the edges, {r.outside_gray:.0f} outside)"
         if r.ok:
             verified.append((c, r))
         else:
@@ -280,7 +318,7 @@ def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: Extra
 
 @functools.lru_cache(maxsize=8)
 def _tracking_refine(rp: RefineParams) -> RefineParams:
-    return dataclasses.replace(rp, max_strip_share=None)
+    return dataclasses.replace(rp, max_strip_share=None, max_bow_px=None)
 
 
 def to_json_dict(extraction: Extraction) -> dict:

@@ -36,6 +36,16 @@ class IdentityParams:
 
     border_margin_px: float = 5.0  # a corner this close to the image border: partly out of view
     max_jump_frac: float = 0.25  # with ``previous``: max mean corner shift / previous diagonal
+    # no fallback to a quadrilateral round a better-ranked one that failed its full refinement
+    # (it is that one merged with a neighbour, or its frame)
+    skip_around_failed: bool = True
+    # None, or the target is this much darker (grey levels) just inside its edges than just
+    # outside them (the medians over its edges): a light strip between the target and dark
+    # clutter, bounded by both, is not
+    min_darkness_gray: float | None = 10.0
+    # None, or the least share of the inside that is dark (``dark_share``) for the target without
+    # ``previous``: a quadrilateral largely light inside is the target with a light neighbour
+    min_dark_share: float | None = 0.75
     # Without ``previous``: a dark region cut by the image border, larger than the best
     # candidate and at most this fraction of the candidate's contrast brighter than its
     # inside, is probably the target partly out of view: found=False rather than a wrong

@@ -49,7 +49,7 @@ def profile_edges(prof, inside, tm, dt, R, min_contrast, local_px, e_out, con_ou
     sampled every ``dt`` px along the normal (``tm``: the positions of the mid points, where
     the derivative is taken); ``inside``: it lies wholly in the image.
 
-    Per profile: the derivative's peak, then the centroid of the derivative above 10 % of the
+    Per profile: the derivative's peak (at least ``R`` from the profile's ends), then the centroid of the derivative above 10 % of the
     peak within ``R`` px of the current estimate (4 times); the mean grey levels beyond ``R``
     px on either side (``lo_out`` inside, ``hi_out`` outside, 0 when none); the contrast
     (``hi - lo``, or with ``local_px > 0`` the brightest level 0.5..local_px px outside minus
@@ -67,6 +67,9 @@ def profile_edges(prof, inside, tm, dt, R, min_contrast, local_px, e_out, con_ou
     tenth = np.float32(0.1)
     half = np.float32(0.5)
     tm0 = np.float64(tm[0])
+    # the peak is sought where its window fits in the profile (a stronger step further out,
+    # e.g. dark clutter's far side, is no edge of this side's)
+    t_lo, t_hi = tm[0] + R32, tm[md - 1] - R32
     for i in range(n):
         row = prof[i]
         k = 0
@@ -78,7 +81,7 @@ def profile_edges(prof, inside, tm, dt, R, min_contrast, local_px, e_out, con_ou
             pj = half * np.float32(row[j + 1] + row[j])
             pm[j] = pj
             cum[j + 1] = cum[j] + pj
-            if dj > dmax:
+            if dj > dmax and tm[j] >= t_lo and tm[j] <= t_hi:
                 dmax = dj
                 k = j
         thr = tenth * dmax

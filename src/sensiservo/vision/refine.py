@@ -42,6 +42,8 @@ class RefineParams:
     min_support: float = 0.6  # share of a side's profiles that show the edge and fit the line
     min_contrast_gray: float = 20.0
     max_rms_px: float = 1.0
+    max_bow_px: float | None = None  # the largest bow of an edge (px), + max_bow_frac x its length
+    max_bow_frac: float = 0.01
     # None: a profile's contrast is the mean grey level beyond ``centroid_halfwidth_px`` outside
     # minus that inside. A number L: it is measured locally, the brightest level within L px
     # outside the edge minus the mean within L px inside, so that a side bordered by a thin
@@ -125,6 +127,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     npts = np.zeros(4, dtype=int)
     lv_in, lv_out = np.zeros(4), np.zeros(4)
     rising = np.zeros(4)
+    bow = np.zeros(4)
     for it in range(p.refine_iterations):
         corners = intersections(normals, offsets)
         if corners is None:
@@ -150,10 +153,22 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             s = s[s < 1 - m / L]
             uv, nv = _side_profiles(camera, a, b, normals[j], 1.0 / f, s)
             e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px, p.edge_model)
+            if p.edge_model == "either":
+                valid = _consistent_falls(valid, sgn, con, lvl[0])
             good, epts = _edge_points(camera, uv, nv, e, valid, W - R)
             if len(epts) < max(8, 0.3 * len(s)):
                 return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
-            fit = _robust_line(epts, normals[j], offsets[j], f, first=(it == 0 and ransac))
+            first, n0, c0 = it == 0 and ransac, normals[j], offsets[j]
+            rising_pts = epts[sgn[good] > 0] if p.edge_model == "either" and first else epts
+            if len(rising_pts) < len(epts) and len(rising_pts) >= max(8, 0.3 * len(s)):
+                # the line through the rising steps first (the target's own edge), then all
+                # points from it: falling steps off it (the far side of a thin light gap to
+                # darker clutter, where the gap's own step is too weak) are outliers, whichever
+                # half of the side they hold
+                start = _robust_line(rising_pts, n0, c0, f, first=True)
+                if start is not None:
+                    first, n0, c0 = False, start[0], start[1]
+            fit = _robust_line(epts, n0, c0, f, first=first)
             if fit is None:
                 return Refined(False, f"edge {j}: line fit failed")
             n1, c1, inl, res_px = fit
@@ -161,9 +176,21 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             support[j] = inl.sum() / len(s)
             contrast[j] = _median(con[good])
             lv_in[j], lv_out[j] = _median(lvl[0][good]), _median(lvl[1][good])
+
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
             npts[j] = int(inl.sum())
             rising[j] = float(np.mean(sgn[good] > 0))
+            # the inliers all along the side: the least share of each end quarter's profiles
+            # (a disc's tangent sides have edge points only in their middle)
+            if p.max_bow_px is not None and inl.sum() >= 8:
+                # a straight edge, not an arc: the bow of a parabola through the inliers (a
+                # disc's sides pass the line fit's residual test, their edge points bend away)
+                t_px = (epts[inl] @ np.array([-n1[1], n1[0]])) * f
+                d_px = (epts[inl] @ n1 - c1) * f
+                c2 = np.polyfit(t_px - t_px.mean(), d_px, 2)[0]
+                half = 0.5 * (t_px.max() - t_px.min())
+                bow[j] = abs(c2) * half * half
+
         normals, offsets = new_n, new_c
     corners = intersections(normals, offsets)
     if corners is None:
@@ -172,6 +199,8 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)), rising)
     if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
         r.ok, r.why = False, "not a convex quadrilateral"
+    elif p.max_bow_px is not None and np.any(bow > p.max_bow_px + p.max_bow_frac * np.linalg.norm(np.roll(uv_c, -1, axis=0) - uv_c, axis=1)):
+        r.ok, r.why = False, f"edge {int(np.argmax(bow))} is curved (bow {np.max(bow):.1f} px)"
     elif np.any(support < p.min_support):
         r.ok, r.why = False, f"edge support {np.round(support, 2).tolist()} < {p.min_support}"
     elif np.any(contrast < p.min_contrast_gray):
@@ -181,6 +210,18 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     elif p.max_strip_share is not None and (strip := _inner_step(gray_f, uv_c, p))[1] > p.max_strip_share:
         r.ok, r.why = False, f"edge {strip[0]} is the far side of a light strip ({strip[1]:.0%} of it shows an edge {strip[2]:.0f} px inside)"
     return r
+
+
+def _consistent_falls(valid: np.ndarray, sgn: np.ndarray, con: np.ndarray, lv_in: np.ndarray) -> np.ndarray:
+    """``valid`` without the falling steps (``edge_model`` "either") whose inside level is
+    brighter than the side's rising steps' by half their contrast: those are the far side of a
+    light gap between the target and darker clutter, not the target's edge (whose inside is the
+    target's, as it is for the rising steps)."""
+    rise, fall = valid & (sgn > 0), valid & (sgn < 0)
+    if not fall.any() or rise.sum() < 3:
+        return valid
+    bright = lv_in > _median(lv_in[rise]) + 0.5 * _median(con[rise])
+    return valid & ~(fall & bright)
 
 
 def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, n: int = 24) -> tuple[int, float, float]:
@@ -405,11 +446,14 @@ def _reference_steps(prof, tm, inside, R, min_contrast, local_px):
 
 
 def _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px):
-    """The strongest dark-to-bright step of each profile: its sub-pixel position (centroid of
+    """The strongest dark-to-bright step of each profile (at least ``R`` from its ends): its sub-pixel position (centroid of
     the derivative within +/- ``R`` of its peak), contrast, whether it is an edge (and the
     profile wholly in the image), and the mean levels before / after it."""
     d = np.diff(prof, axis=1) / np.float32(dt)  # derivative at the mid points
-    k = np.argmax(d, axis=1)
+    # the peak where its window fits in the profile (``kernels.profile_edges``)
+    R32 = np.float32(R)
+    fits = (tm >= tm[0] + R32) & (tm <= tm[-1] - R32)
+    k = np.argmax(np.where(fits[None, :], d, -np.inf), axis=1)
     e = tm[k]
     dmax = d[np.arange(len(d)), k]
     base = np.maximum(d - 0.1 * dmax[:, None], 0.0)
