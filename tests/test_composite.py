@@ -273,7 +273,7 @@ def test_no_markers_on_images_without_one():
         assert st.wrong == 0, st.seeds["wrong"]
 
 
-FLOOR = {  # measured on these seeds (finder of 2026-12-17: isolated 71/80 found, 1 wrong, median 0.098, max 0.69 px, >= 80 px 15/18; clutter 44/60, 3 wrong; hard 14/30, 1 wrong; markers before the pattern fit of 2026-12-18: isolated 56/60, median 0.089, max 0.619 px; hard 10/30, median 0.225, max 0.597 px; with it: isolated 59/60, median 0.019, max 0.232 px; hard 26/30, median 0.118, max 0.563 px)
+FLOOR = {  # measured on these seeds (finder of 2026-12-17: isolated 71/80 found, 1 wrong, median 0.098, max 0.69 px, >= 80 px 15/18; clutter 44/60, 3 wrong; hard 14/30, 1 wrong; markers before the pattern fit of 2026-12-17: isolated 56/60, median 0.089, max 0.619 px; hard 10/30, median 0.225, max 0.597 px; with it: isolated 59/60, median 0.019, max 0.232 px; hard 26/30, median 0.118, max 0.563 px)
     "isolated_rate": 0.85,  # issue target 0.95
     "isolated_wrong": 2,
     "isolated_max_px": 0.8,

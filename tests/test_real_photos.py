@@ -59,7 +59,7 @@ def test_local_contrast_supports_a_side_with_a_thin_light_margin():
 
 def test_cut_region_of_about_the_targets_size_is_not_taken_for_the_target():
     """A dark region touching the border counts as the target partly out of view only when it
-    is about as dark and clearly (``partial_area_ratio``) larger."""
+    is about as dark (either way) and clearly (``partial_area_ratio``) larger."""
     p = IdentityParams()
     same_size = [CutRegion(area_px=1.05 * 20000, mean_gray=60.0)]
     assert cut_off_target(20000, 50.0, 150.0, same_size, p) is None
@@ -67,6 +67,8 @@ def test_cut_region_of_about_the_targets_size_is_not_taken_for_the_target():
     assert "touches the image border" in cut_off_target(20000, 50.0, 150.0, larger, p)
     brighter = [CutRegion(area_px=3 * 20000, mean_gray=90.0)]  # 40 % of the contrast brighter
     assert cut_off_target(20000, 50.0, 150.0, brighter, p) is None
+    darker = [CutRegion(area_px=3 * 20000, mean_gray=10.0)]  # 40 % of the contrast darker: a photograph's dark area
+    assert cut_off_target(20000, 50.0, 150.0, darker, p) is None
 
 
 @pytest.mark.skipif(not MIRE2.is_dir(), reason=f"{MIRE2} is missing (Debian package visp-images-data)")

@@ -34,7 +34,7 @@ from ..features import RECTANGLE_AREAS, FeatureSet
 from .camera import Camera
 from .detect import Candidate, DetectParams, detect
 from .gray import to_gray
-from .identity import IdentityParams, aspect_mismatch, cut_off_target, dark_share, frames_around, label_shift, rank
+from .identity import IdentityParams, shape_mismatch, cut_off_target, dark_share, frames_around, label_shift, rank
 from .overlay import draw_overlay
 from .quad import poly_area
 from .refine import Refined, RefineParams, refine
@@ -305,7 +305,7 @@ def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: Extra
             cut_quads += 1
             continue
         r = refine(gray_f, camera, c.corners_px, coarse)
-        if r.ok and (why := aspect_mismatch(r.corners_xy, ip)) is not None:
+        if r.ok and (why := shape_mismatch(r.corners_xy, ip)) is not None:
             r.ok, r.why = False, why
         if r.ok and ip.min_darkness_gray is not None and not r.inside_gray <= r.outside_gray - ip.min_darkness_gray:
             r.ok, r.why = False, f"not dark inside (grey {r.inside_gray:.0f} just inside the edges, {r.outside_gray:.0f} outside)"

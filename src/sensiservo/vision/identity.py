@@ -3,7 +3,8 @@ which of its corners is ``A`` (docs/vision.md, step 4).
 
 - the target is the largest accepted quadrilateral (weighted by its edge support), or, with the previous frame's features,
   the nearest one (within ``max_jump_frac`` of the previous diagonal); an optional shape
-  prior (``aspect_ratio``) rejects quadrilaterals of the wrong proportions;
+  prior (``aspect_ratio``) rejects quadrilaterals of the wrong proportions, and one that is no
+  rectangle in space (``max_skew_deg``) is none;
 - it must lie ``border_margin_px`` inside the image, and (without previous features) no dark
   region cut by the image border may be much larger and about as dark: that is probably the
   target partly out of view, and the quadrilateral found something else;
@@ -25,9 +26,9 @@ import numpy as np
 from ..features import FeatureSet
 from .camera import Camera
 from .detect import CutRegion
-from .quad import aspect, poly_area
+from .quad import poly_area
 
-__all__ = ["IdentityParams", "aspect_mismatch", "rank", "dark_share", "frames_around", "cut_off_target", "label_shift"]
+__all__ = ["IdentityParams", "rectangle_shape", "shape_mismatch", "rank", "dark_share", "frames_around", "cut_off_target", "label_shift"]
 
 
 @dataclass(frozen=True)
@@ -47,35 +48,80 @@ class IdentityParams:
     # ``previous``: a quadrilateral largely light inside is the target with a light neighbour
     min_dark_share: float | None = 0.75
     # Without ``previous``: a dark region cut by the image border, larger than the best
-    # candidate and at most this fraction of the candidate's contrast brighter than its
-    # inside, is probably the target partly out of view: found=False rather than a wrong
-    # identity (None: no such check)
+    # candidate and within this fraction of the candidate's contrast of its inside level (in
+    # grey, either way), is probably the target partly out of view: found=False rather than a
+    # wrong identity (None: no such check). A region much darker than the candidate is
+    # something else (a photograph's dark area)
     partial_dark_frac: float | None = 0.25
     # ... and at least this many times the candidate's area: a dark region of about the
     # candidate's size is as likely background (mire-2's black cloth across the top, 1.05 x
     # the square) as a cut-off target, and the candidate has 4 supported edges of its own
     partial_area_ratio: float = 1.5
     # Optional shape prior: the target's width / height (e.g. 0.3275 / 0.2). A candidate whose
-    # mean opposite-side length ratio on the normalized plane differs by more than
-    # ``aspect_tolerance`` (relative) is rejected -- e.g. a dark square sticker when the target
-    # itself is out of view. None: any dark quadrilateral.
+    # aspect ratio as a rectangle in space (``rectangle_shape``: recovered through the camera,
+    # whatever the tilt) differs by more than ``aspect_tolerance`` (relative) is rejected --
+    # e.g. a dark square sticker when the target itself is out of view. None: any.
     aspect_ratio: float | None = None
     aspect_tolerance: float = 0.2
+    # None, or the target is a rectangle: the corner angle of the candidate as a figure in
+    # space (``rectangle_shape``) at most this far from 90 deg. With the true camera a
+    # rectangle's is 90 deg at any tilt; with a nominal one (an unknown focal length) mire-2's
+    # square gives 81-92 deg, random dark quadrilaterals mostly far more
+    max_skew_deg: float | None = 15.0
 
 
-def aspect_mismatch(corners_xy: np.ndarray, p: IdentityParams) -> str | None:
-    """Why the quadrilateral (normalized plane) fails the shape prior; None if it passes or
-    there is none.
+def rectangle_shape(corners_xy: np.ndarray) -> tuple[float, float]:
+    """The corner angle (deg) and aspect ratio (longer / shorter side, >= 1) of the
+    quadrilateral ``corners_xy`` (normalized plane, in order around) as a figure in space: the
+    parallelogram on the plane through the camera whose image it is. For the image of a
+    rectangle: 90 deg and the rectangle's width / height, at any pose.
+
+    Zhang and He, "Whiteboard scanning and image enhancement" (Digital Signal Processing 17,
+    2007), eqs. (11)-(12) and (16) with the intrinsic matrix the identity (normalized
+    coordinates): the corners m1..m4 are A, B, D, C (m4 opposite m1); with
+    k2 = (m1 x m4) . m3 / ((m2 x m4) . m3) and k3 = (m1 x m4) . m2 / ((m3 x m4) . m2), the
+    edge directions in space are n2 = k2 m2 - m1 and n3 = k3 m3 - m1 (up to scale).
+
+    >>> import numpy as np
+    >>> P = np.array([[-0.2, -0.1, 1.0], [0.2, -0.1, 1.3], [0.2, 0.1, 1.3], [-0.2, 0.1, 1.0]])  # 0.5 x 0.2 m, tilted
+    >>> ang, asp = rectangle_shape(P[:, :2] / P[:, 2:])
+    >>> round(ang, 6), round(asp, 6)
+    (90.0, 2.5)
+    """
+    m1, m2, m4, m3 = (np.array([x, y, 1.0]) for x, y in np.asarray(corners_xy, dtype=float))
+    c14 = np.cross(m1, m4)
+    den2, den3 = np.cross(m2, m4) @ m3, np.cross(m3, m4) @ m2
+    if abs(den2) < 1e-15 or abs(den3) < 1e-15:
+        return float("nan"), float("nan")
+    n2 = (c14 @ m3) / den2 * m2 - m1
+    n3 = (c14 @ m2) / den3 * m3 - m1
+    l2, l3 = float(np.linalg.norm(n2)), float(np.linalg.norm(n3))
+    ang = float(np.degrees(np.arccos(np.clip(n2 @ n3 / max(l2 * l3, 1e-300), -1.0, 1.0))))
+    return ang, max(l2, l3) / max(min(l2, l3), 1e-300)
+
+
+def shape_mismatch(corners_xy: np.ndarray, p: IdentityParams) -> str | None:
+    """Why the quadrilateral (normalized plane) is not the target's shape (``max_skew_deg``,
+    ``aspect_ratio``); None if it passes.
 
     >>> sq = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]])
-    >>> aspect_mismatch(sq, IdentityParams(aspect_ratio=0.3275 / 0.2))
-    'aspect ratio 1.00, expected 1.64'
+    >>> shape_mismatch(sq, IdentityParams(aspect_ratio=0.3275 / 0.2))
+    'aspect ratio 1.00 as a rectangle, expected 1.64'
+    >>> shape_mismatch(np.array([[0.0, 0.0], [0.1, 0.0], [0.15, 0.1], [0.05, 0.1]]), IdentityParams())
+    'not a rectangle: its corner angle in space is 63 deg'
     """
-    if p.aspect_ratio is None:
+    if p.max_skew_deg is None and p.aspect_ratio is None:
         return None
-    a = aspect(corners_xy)
-    want = max(p.aspect_ratio, 1 / p.aspect_ratio)
-    return f"aspect ratio {a:.2f}, expected {want:.2f}" if abs(a / want - 1) > p.aspect_tolerance else None
+    ang, asp = rectangle_shape(corners_xy)
+    if not np.isfinite(ang):
+        return "not a rectangle: degenerate quadrilateral"
+    if p.max_skew_deg is not None and abs(ang - 90.0) > p.max_skew_deg:
+        return f"not a rectangle: its corner angle in space is {min(ang, 180 - ang):.0f} deg"
+    if p.aspect_ratio is not None:
+        want = max(p.aspect_ratio, 1 / p.aspect_ratio)
+        if abs(asp / want - 1) > p.aspect_tolerance:
+            return f"aspect ratio {asp:.2f} as a rectangle, expected {want:.2f}"
+    return None
 
 
 def rank(
@@ -144,16 +190,17 @@ def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outsid
 def cut_off_target(area_px: float, inside_gray: float, outside_gray: float, cut_regions: list[CutRegion], p: IdentityParams) -> str | None:
     """Why the quadrilateral of ``area_px`` (grey ``inside_gray`` inside its edges,
     ``outside_gray`` outside) is probably not the target: a dark region cut by the image
-    border is larger (``partial_area_ratio``) and about as dark. None if there is none (or the rule is off)."""
+    border is larger (``partial_area_ratio``) and about as dark (``partial_dark_frac``). None
+    if there is none (or the rule is off)."""
     if p.partial_dark_frac is None:
         return None
-    level = inside_gray + p.partial_dark_frac * (outside_gray - inside_gray)
-    bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and q.mean_gray <= level]
+    tol = p.partial_dark_frac * (outside_gray - inside_gray)
+    bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and abs(q.mean_gray - inside_gray) <= tol]
     if not bigger:
         return None
     return (
         f"a dark region larger than the best quadrilateral ({bigger[0].area_px:.0f} > "
-        f"{area_px:.0f} px^2, grey {bigger[0].mean_gray:.0f} <= {level:.0f}) touches the image border"
+        f"{area_px:.0f} px^2, grey {bigger[0].mean_gray:.0f} within {tol:.0f} of its {inside_gray:.0f}) touches the image border"
     )
 
 

@@ -153,8 +153,6 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             s = s[s < 1 - m / L]
             uv, nv = _side_profiles(camera, a, b, normals[j], 1.0 / f, s)
             e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px, p.edge_model)
-            if p.edge_model == "either":
-                valid = _consistent_falls(valid, sgn, con, lvl[0])
             good, epts = _edge_points(camera, uv, nv, e, valid, W - R)
             if len(epts) < max(8, 0.3 * len(s)):
                 return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
@@ -210,18 +208,6 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     elif p.max_strip_share is not None and (strip := _inner_step(gray_f, uv_c, p))[1] > p.max_strip_share:
         r.ok, r.why = False, f"edge {strip[0]} is the far side of a light strip ({strip[1]:.0%} of it shows an edge {strip[2]:.0f} px inside)"
     return r
-
-
-def _consistent_falls(valid: np.ndarray, sgn: np.ndarray, con: np.ndarray, lv_in: np.ndarray) -> np.ndarray:
-    """``valid`` without the falling steps (``edge_model`` "either") whose inside level is
-    brighter than the side's rising steps' by half their contrast: those are the far side of a
-    light gap between the target and darker clutter, not the target's edge (whose inside is the
-    target's, as it is for the rising steps)."""
-    rise, fall = valid & (sgn > 0), valid & (sgn < 0)
-    if not fall.any() or rise.sum() < 3:
-        return valid
-    bright = lv_in > _median(lv_in[rise]) + 0.5 * _median(con[rise])
-    return valid & ~(fall & bright)
 
 
 def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, n: int = 24) -> tuple[int, float, float]:
