@@ -273,15 +273,15 @@ def test_no_markers_on_images_without_one():
         assert st.wrong == 0, st.seeds["wrong"]
 
 
-FLOOR = {  # measured on these seeds (finder of 2026-12-17: isolated 71/80 found, 1 wrong, median 0.098, max 0.69 px, >= 80 px 15/18; clutter 44/60, 3 wrong; hard 14/30, 1 wrong; markers before the pattern fit of 2026-12-17: isolated 56/60, median 0.089, max 0.619 px; hard 10/30, median 0.225, max 0.597 px; with it: isolated 59/60, median 0.019, max 0.232 px; hard 26/30, median 0.118, max 0.563 px)
-    "isolated_rate": 0.85,  # issue target 0.95
-    "isolated_wrong": 2,
+FLOOR = {  # measured on these seeds (finder of 2026-12-17, evening: isolated 76/80 found, 0 wrong, median 0.098, max 0.69 px, >= 80 px 15/18; clutter 51/60, 1 wrong; hard 22/30, 0 wrong; that morning: 71/80 with 1 wrong, 44/60 with 3 wrong, 14/30 with 1 wrong; markers before the pattern fit of 2026-12-17: isolated 56/60, median 0.089, max 0.619 px; hard 10/30, median 0.225, max 0.597 px; with it: isolated 59/60, median 0.019, max 0.232 px; hard 26/30, median 0.118, max 0.563 px)
+    "isolated_rate": 0.92,  # issue target 0.95
+    "isolated_wrong": 1,
     "isolated_max_px": 0.8,
     "isolated_rate_80px": 0.75,
-    "clutter_rate": 0.68,  # issue target 0.90
-    "clutter_wrong": 4,
-    "hard_rate": 0.4,  # no target in the issue (all sides < 56 px, low contrast, blur, JPEG)
-    "hard_wrong": 2,
+    "clutter_rate": 0.8,  # issue target 0.90
+    "clutter_wrong": 2,
+    "hard_rate": 0.65,  # no target in the issue (all sides < 56 px, low contrast, blur, JPEG)
+    "hard_wrong": 1,
     "markers_isolated_rate": 0.95,
     "markers_isolated_median_px": 0.05,  # issue target 0.3
     "markers_isolated_max_px": 0.4,  # issue target 0.6

@@ -128,3 +128,54 @@ def test_a_large_image_is_searched_smaller_and_refined_at_full_resolution():
     assert ex.diagnostics["detect_scale"] == 3  # ceil(1801 / 900): no full-resolution retry
     # fillPoly fills its boundary pixels: at 4x the right and bottom edges are drawn 1/4 px out
     assert _err(ex.corners_px, quad) < 0.4
+
+
+def _disc(cx, cy, r, n=720):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
+
+
+def test_a_dark_disc_is_no_rectangle():
+    # dark discs of a dot grid (the size of the target's short side) and no rectangle: their
+    # tangent quadrilaterals (which the LSD search proposes) pass the line fit's residual
+    # test; their edges bend (the bow test). A guard: the Hough-only finder found none either
+    img = _draw([(_disc(80, 80, 22), 30.0), (_disc(200, 90, 20), 30.0), (_disc(140, 170, 24), 30.0)])
+    ex = extract(img, CAM)
+    assert not ex.found, ex.corners_px
+    # with the target among them, the target
+    img = _draw([(_disc(50, 200, 22), 30.0), (_disc(275, 40, 20), 30.0), (TARGET, 40.0)])
+    ex = extract(img, CAM)
+    assert ex.found, ex.reason
+    assert _err(ex.corners_px, TARGET) < 0.3
+
+
+def test_a_skewed_dark_quadrilateral_is_no_rectangle():
+    # a dark parallelogram whose corner angle in space is far from 90 deg, whatever the pose
+    # (identity.rectangle_shape through the nominal camera) is not the target; the rectangle is
+    skew = np.array([[40.0, 30.0], [130.0, 30.0], [170.0, 100.0], [80.0, 100.0]])
+    img = _draw([(skew, 30.0)])
+    ex = extract(img, CAM)
+    assert not ex.found and "not a rectangle" in ex.reason, ex.reason
+    img = _draw([(skew, 30.0), (_rect(180.0, 120.0, 300.0, 200.0), 30.0)])
+    ex = extract(img, CAM)
+    assert ex.found and _err(ex.corners_px, _rect(180.0, 120.0, 300.0, 200.0)) < 0.3, ex.reason
+
+
+def test_rectangle_shape_recovers_a_rectangle_at_any_pose():
+    # corners of a w x h rectangle projected through a pinhole at random poses (independent
+    # geometry): 90 deg and w / h, whatever the tilt; a parallelogram's own angle
+    from scipy.spatial.transform import Rotation
+
+    from sensiservo.vision.identity import rectangle_shape
+
+    rng = np.random.default_rng(3)
+    for shape_deg in (90.0, 70.0):
+        a = np.radians(shape_deg)
+        w, h = 0.3275, 0.2
+        P = np.array([[0, 0, 0], [w, 0, 0], [w + h * np.cos(a), h * np.sin(a), 0], [h * np.cos(a), h * np.sin(a), 0]]) - [0.16, 0.1, 0]
+        for _ in range(20):
+            R = Rotation.from_rotvec(rng.uniform(-1, 1, 3) * np.radians(55)).as_matrix()
+            X = P @ R.T + [rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.6, 1.5)]
+            ang, asp = rectangle_shape(X[:, :2] / X[:, 2:])
+            assert abs(min(ang, 180 - ang) - min(shape_deg, 180 - shape_deg)) < 1e-6, (shape_deg, ang)
+            assert abs(asp - w / h) < 1e-6, asp

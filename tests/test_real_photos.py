@@ -93,9 +93,12 @@ def test_mire2_detection_rate_and_accuracy():
             found += 1
             errs.append(e)
     assert len(keys) == 50
-    assert found >= 39 and wrong <= 1, (found, wrong)  # measured 41 and 0 (2026-12-15: 31 and 0)
-    # measured median 0.91 px, p90 1.40 px: mostly the reference's common offset of ~(-0.6,
-    # -0.3) px (docs/vision.md); the synthetic photographs measure the accuracy exactly
+    # measured 43 and 1 (frame 170: 3.1 px off here, and 4.2 px against the ViSP reference; on
+    # 2026-12-17 before the LSD fallback 41 and 0, on 2026-12-15 31 and 0)
+    assert found >= 41 and wrong <= 1, (found, wrong)
+    # measured median 0.91 px, p90 1.42 px: mostly this reference's own offset of ~1 px
+    # (docs/vision.md); the ViSP edge reference and the synthetic photographs measure the
+    # accuracy (below, and tests/test_composite.py)
     e = np.concatenate(errs)
     assert np.median(e) < 1.0 and np.percentile(e, 90) < 1.6, (np.median(e), np.percentile(e, 90))
 
@@ -143,3 +146,20 @@ def test_mire2_isolated_accuracy_against_the_visp_edge_reference():
     assert iso == 6 and found >= 5, (iso, found)  # measured 6 of 6
     # measured median 0.301 px (p90 0.549): the bound leaves ~20 % for the finder's changes
     assert np.median(np.concatenate(errs)) <= 0.36, np.median(np.concatenate(errs))
+
+
+@pytest.mark.skipif(not MIRE2.is_dir(), reason=f"{MIRE2} is missing (Debian package visp-images-data)")
+@pytest.mark.skipif(not VISP_REF.is_file(), reason=f"{VISP_REF.name} is missing (scripts/mire2_visp_reference.py writes it)")
+@pytest.mark.parametrize("key", ["0261", "0275", "0371", "0375", "0384", "0396"])
+def test_mire2_isolated_frames_the_hough_search_misses(key):
+    """Isolated frames (their sides clear) where Canny + probabilistic Hough give no segment
+    for a clear side (the transform's walk along another line eats its edge pixels), so no
+    candidate is the square: the LSD search (``DetectParams.fallback_segments``) finds it,
+    within 1.5 px of ViSP's edge reference (measured 0.3-1.03 px). All six were not found
+    until 2026-12-17 (nor were 0264, still not found, and 0372, with no ViSP reference)."""
+    me = json.loads(VISP_REF.read_text())["frames"]
+    g = cv2.imread(str(MIRE2 / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
+    ex = extract(g, nominal_camera(384, 288))
+    assert ex.found, ex.reason
+    e = min(np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - np.asarray(me[key]), axis=1).max() for k in range(4))
+    assert e < 1.5, e
