@@ -127,7 +127,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     npts = np.zeros(4, dtype=int)
     lv_in, lv_out = np.zeros(4), np.zeros(4)
     rising = np.zeros(4)
-    bow = np.zeros(4)
+    arcs: list = [None] * 4  # the last pass's inliers of each side: (position along it, residual) px
     for it in range(p.refine_iterations):
         corners = intersections(normals, offsets)
         if corners is None:
@@ -178,16 +178,8 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
             npts[j] = int(inl.sum())
             rising[j] = float(np.mean(sgn[good] > 0))
-            # the inliers all along the side: the least share of each end quarter's profiles
-            # (a disc's tangent sides have edge points only in their middle)
-            if p.max_bow_px is not None and inl.sum() >= 8:
-                # a straight edge, not an arc: the bow of a parabola through the inliers (a
-                # disc's sides pass the line fit's residual test, their edge points bend away)
-                t_px = (epts[inl] @ np.array([-n1[1], n1[0]])) * f
-                d_px = (epts[inl] @ n1 - c1) * f
-                c2 = np.polyfit(t_px - t_px.mean(), d_px, 2)[0]
-                half = 0.5 * (t_px.max() - t_px.min())
-                bow[j] = abs(c2) * half * half
+            if p.max_bow_px is not None and it == p.refine_iterations - 1:
+                arcs[j] = ((epts[inl] @ np.array([-n1[1], n1[0]])) * f, res_px[inl])
 
         normals, offsets = new_n, new_c
     corners = intersections(normals, offsets)
@@ -197,17 +189,33 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)), rising)
     if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
         r.ok, r.why = False, "not a convex quadrilateral"
-    elif p.max_bow_px is not None and np.any(bow > p.max_bow_px + p.max_bow_frac * np.linalg.norm(np.roll(uv_c, -1, axis=0) - uv_c, axis=1)):
-        r.ok, r.why = False, f"edge {int(np.argmax(bow))} is curved (bow {np.max(bow):.1f} px)"
     elif np.any(support < p.min_support):
         r.ok, r.why = False, f"edge support {np.round(support, 2).tolist()} < {p.min_support}"
     elif np.any(contrast < p.min_contrast_gray):
         r.ok, r.why = False, f"edge contrast {np.round(contrast, 1).tolist()} < {p.min_contrast_gray}"
     elif np.any(rms > p.max_rms_px):
         r.ok, r.why = False, f"edge residual rms {np.round(rms, 2).tolist()} px > {p.max_rms_px}"
+    elif p.max_bow_px is not None and np.any((bow := np.array([_bow(*a) for a in arcs])) > p.max_bow_px + p.max_bow_frac * np.linalg.norm(np.roll(uv_c, -1, axis=0) - uv_c, axis=1)):
+        r.ok, r.why = False, f"edge {int(np.argmax(bow))} is curved (bow {np.max(bow):.1f} px)"
     elif p.max_strip_share is not None and (strip := _inner_step(gray_f, uv_c, p))[1] > p.max_strip_share:
         r.ok, r.why = False, f"edge {strip[0]} is the far side of a light strip ({strip[1]:.0%} of it shows an edge {strip[2]:.0f} px inside)"
     return r
+
+
+def _bow(t_px: np.ndarray, d_px: np.ndarray) -> float:
+    """The bow (px) of a side's inliers, at position ``t_px`` along it with residual ``d_px``
+    from its line: the largest deviation over their extent of the parabola through them. A
+    straight edge, not an arc: a disc's tangent quadrilateral passes the line fit's residual
+    test, its edge points bend away. (The quadratic term by projection on the centred t^2:
+    the line fit leaves no constant or linear part in the residuals; np.polyfit costs ~40 us.)"""
+    if len(t_px) < 8:
+        return 0.0
+    t = t_px - t_px.mean()
+    q = t * t
+    q -= q.mean()
+    c2 = float(d_px @ q) / max(float(q @ q), 1e-12)
+    half = 0.5 * float(t.max() - t.min())
+    return abs(c2) * half * half
 
 
 def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, n: int = 24) -> tuple[int, float, float]:
