@@ -27,6 +27,7 @@ import numpy as np
 
 from sensiservo.vision.extract import extract
 from sensiservo.vision.nominal import nominal_camera
+from sensiservo.vision.quad import outward_normals
 
 DATA = Path("/usr/share/visp-images-data/ViSP-images/mire-2")
 REFS = {
@@ -42,16 +43,11 @@ def frame_class(gray: np.ndarray, corners: np.ndarray, d_px: float = 4.0, step_g
     ``d_px`` inside (all sides); else ``"clutter"`` (a side touched by something about as dark
     as the target). From the image and the reference only, not from the finder."""
     c = np.asarray(corners, dtype=float)
-    centre = c.mean(axis=0)
     s = np.linspace(0.1, 0.9, 24)[:, None]
     g = gray.astype(np.float32)
     inner, outer = [], []
-    for j in range(4):
+    for j, n in enumerate(outward_normals(c)):
         a, b = c[j], c[(j + 1) % 4]
-        t = (b - a) / np.linalg.norm(b - a)
-        n = np.array([t[1], -t[0]])
-        if n @ (centre - a) > 0:
-            n = -n
         pts = a + s * (b - a)
         xy = np.concatenate([pts - d_px * n, pts + d_px * n]).astype(np.float32).reshape(1, -1, 2)
         v = cv2.remap(g, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()

@@ -35,6 +35,7 @@ import numpy as np
 
 from .camera import Camera
 from .gray import to_gray
+from .quad import outward_normals
 from .refine import RefineParams, refine
 
 __all__ = ["FAMILIES", "MarkerError", "Marker", "dictionary", "marker_count", "marker_cells", "detect_markers", "to_json_dict"]
@@ -224,12 +225,7 @@ def _fit_pattern(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, cel
     U, V = np.meshgrid(np.arange(lo[0], hi[0], dtype=float), np.arange(lo[1], hi[1], dtype=float))
     centre = c_px.mean(axis=0)
     mask = np.ones((h, w), dtype=bool)
-    for j in range(4):
-        a, b = c_px[j], c_px[(j + 1) % 4]
-        t = (b - a) / np.linalg.norm(b - a)
-        nrm = np.array([t[1], -t[0]])
-        if nrm @ (centre - a) > 0:
-            nrm = -nrm
+    for a, nrm in zip(c_px, outward_normals(c_px)):
         mask &= (U - a[0]) * nrm[0] + (V - a[1]) * nrm[1] <= out_px
     # the supersamples of the rendered window, undistorted once
     su = lo[0] + (np.arange(w * S) + 0.5) / S - 0.5

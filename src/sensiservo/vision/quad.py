@@ -1,10 +1,12 @@
 """Plane quadrilaterals as ``(4, 2)`` arrays of corners: signed area, convexity, clockwise
-order, aspect ratio. In image pixels (y down) "clockwise" means a positive signed area.
+order, outward side normals. In image pixels (y down) "clockwise" means a positive signed area.
 
 >>> import numpy as np
 >>> sq = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]])  # clockwise in the image
->>> poly_area(sq), poly_area(sq[::-1]), aspect(sq)
-(2.0, -2.0, 2.0)
+>>> poly_area(sq), poly_area(sq[::-1])
+(2.0, -2.0)
+>>> outward_normals(sq).tolist() == outward_normals(sq[::-1])[[2, 1, 0, 3]].tolist() == [[0.0, -1.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]
+True
 >>> bool(is_convex_cw(sq, 25.0)), bool(np.array_equal(clockwise(sq[::-1]), sq))
 (True, True)
 """
@@ -15,7 +17,7 @@ import math
 
 import numpy as np
 
-__all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "aspect"]
+__all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "outward_normals"]
 
 
 # Scalar Python on the corners: for 4 points it is ~20x faster than the same formulas as
@@ -82,8 +84,12 @@ def clockwise(c: np.ndarray) -> np.ndarray:
     return c if poly_area(c) > 0 else c[::-1].copy()
 
 
-def aspect(c: np.ndarray) -> float:
-    """Mean ratio of the longer to the shorter pair of opposite sides (>= 1)."""
-    L = np.linalg.norm(np.roll(c, -1, axis=0) - c, axis=1)
-    a, b = L[0] + L[2], L[1] + L[3]
-    return float(max(a, b) / max(min(a, b), 1e-12))
+def outward_normals(c: np.ndarray) -> np.ndarray:
+    """Unit normals ``(4, 2)`` of the sides ``j -> j + 1`` of the convex quadrilateral ``c``,
+    pointing away from its centre (either orientation)."""
+    c = np.asarray(c, dtype=float)
+    t = np.roll(c, -1, axis=0) - c
+    n = np.column_stack([t[:, 1], -t[:, 0]]) / np.linalg.norm(t, axis=1, keepdims=True)
+    inward = np.einsum("ij,ij->i", n, c.mean(axis=0) - c) > 0
+    n[inward] *= -1
+    return n
