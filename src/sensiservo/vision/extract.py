@@ -4,7 +4,7 @@ plane (docs/vision.md). This module composes the stages; each has its own module
 own frozen parameters:
 
 1. **detection** (``vision.detect``, :class:`DetectParams`): Canny + Hough quadrilaterals and
-   dark regions, approximate corners only;
+   dark regions, approximate corners only (when none holds, once more with LSD segments);
 2. **refinement** (``vision.refine``, :class:`RefineParams`): sub-pixel edge points on
    normal profiles, straight lines on the normalized plane, corners as their intersections,
    and the evidence (support, contrast, residual) that decides whether a candidate is one;
@@ -32,7 +32,7 @@ import numpy as np
 
 from ..features import RECTANGLE_AREAS, FeatureSet
 from .camera import Camera
-from .detect import Candidate, DetectParams, detect
+from .detect import Candidate, DetectParams, Detection, detect
 from .gray import to_gray
 from .identity import IdentityParams, shape_mismatch, cut_off_target, dark_share, frames_around, label_shift, rank
 from .overlay import draw_overlay
@@ -140,27 +140,41 @@ def extract(
     if previous is not None and (previous.n_points != 4):
         raise ValueError("extract: previous must be a 4-corner FeatureSet")
     gray_f = gray.astype(np.float32)
-    found = detect(gray, camera, p.detect)
-    verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1))
-    if not verified and found.diagnostics.get("detect_scale", 1) > 1:
+    search = _search(gray, gray_f, camera, p, p.detect)
+    if not search[1] and search[0].diagnostics.get("detect_scale", 1) > 1:
         # the reduced search found nothing that holds: search the full resolution
-        found = detect(gray, camera, dataclasses.replace(p.detect, max_detect_px=None))
-        verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p)
-    ex = _choose(found, verified, rejected, cut_quads, gray_f, camera, p, previous, reference, t_start)
+        search = _search(gray, gray_f, camera, p, dataclasses.replace(p.detect, max_detect_px=None))
+    ex = _choose(*search, gray_f, camera, p, previous, reference, t_start)
     if ex.found or p.detect.fallback_segments in (None, p.detect.segments):
         return ex
-    # the segments missed the target's sides (a probabilistic Hough transform's walk can eat a
-    # side's edge pixels; a line segment detector breaks a side whose outside changes into
-    # pieces): search once more with the other line detector
+    # no candidate of these segments held: search once more with the other line detector (the
+    # probabilistic Hough transform's walk along a line clears the edge pixels of the sides it
+    # crosses, so a clear side may get no segment; LSD grows its segments from the gradient
+    # orientation, but proposes more quadrilaterals and costs more on texture: the second search)
     dp = dataclasses.replace(p.detect, segments=p.detect.fallback_segments, fallback_segments=None)
-    found = detect(gray, camera, dp)
-    verified, rejected, cut_quads = _verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1))
-    again = _choose(found, verified, rejected, cut_quads, gray_f, camera, p, previous, reference, t_start)
+    again = _choose(*_search(gray, gray_f, camera, p, dp), gray_f, camera, p, previous, reference, t_start)
     again.diagnostics["fallback_segments"] = dp.segments
     return again
 
 
-def _choose(found, verified, rejected, cut_quads, gray_f, camera, p, previous, reference, t_start) -> Extraction:
+def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams) -> tuple[Detection, list[tuple[Candidate, Refined]], list[str], int]:
+    """Detection with ``dp``, then the coarse check of its candidates (:func:`_verify`)."""
+    found = detect(gray, camera, dp)
+    return (found, *_verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1)))
+
+
+def _choose(
+    found: Detection,
+    verified: list[tuple[Candidate, Refined]],
+    rejected: list[str],
+    cut_quads: int,
+    gray_f: np.ndarray,
+    camera: Camera,
+    p: ExtractParams,
+    previous: FeatureSet | None,
+    reference: FeatureSet | None,
+    t_start: float,
+) -> Extraction:
     """The target among the verified candidates of one search (``extract``'s steps 3-4)."""
     ip = p.identity
     cands, cut = found.candidates, found.cut_regions
