@@ -138,7 +138,8 @@ def _disc(cx, cy, r, n=720):
 def test_a_dark_disc_is_no_rectangle():
     # dark discs of a dot grid (the size of the target's short side) and no rectangle: their
     # tangent quadrilaterals (which the LSD search proposes) pass the line fit's residual
-    # test; their edges bend (the bow test). A guard: the Hough-only finder found none either
+    # test; their edges bend (the bow test). A guard: the Hough-only finder found none either,
+    # but with the LSD search and ``max_bow_px=None`` a disc's quadrilateral is taken
     img = _draw([(_disc(80, 80, 22), 30.0), (_disc(200, 90, 20), 30.0), (_disc(140, 170, 24), 30.0)])
     ex = extract(img, CAM)
     assert not ex.found, ex.corners_px

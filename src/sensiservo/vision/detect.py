@@ -41,8 +41,8 @@ class DetectParams:
     canny_low: float | None = None  # None: automatic (from the estimated noise)
     canny_high: float | None = None
     canny_min_high: float = 40.0  # floor of the automatic high threshold (Sobel units)
-    # line segments: "hough" (Canny + cv2.HoughLinesP), "lsd" (cv2.LineSegmentDetector, on the
-    # pre-blurred image; segments shorter than ``lsd_min_length_px`` dropped) or "both"
+    # line segments: "hough" (Canny + cv2.HoughLinesP) or "lsd" (cv2.LineSegmentDetector, on
+    # the pre-blurred image; segments shorter than ``lsd_min_length_px`` dropped)
     segments: str = "hough"
     # when nothing found with ``segments`` is the target, ``extract`` searches once more with
     # these (None: not): the probabilistic Hough transform's walk along a line can eat the edge
@@ -74,12 +74,12 @@ class DetectParams:
     # ranking: grey levels compared this far each side of a candidate's sides
     evidence_step_px: float = 2.0
 
-
     def __post_init__(self) -> None:
-        for name in ("segments", "fallback_segments"):
-            v = getattr(self, name)
-            if v not in ("hough", "lsd", "both") and not (v is None and name == "fallback_segments"):
-                raise ValueError(f"DetectParams.{name} must be 'hough', 'lsd' or 'both'{' or None' if name != 'segments' else ''}, not {v!r}")
+        if self.segments not in _SEGMENTS or self.fallback_segments not in (*_SEGMENTS, None):
+            raise ValueError(f"DetectParams: segments must be one of {_SEGMENTS} and fallback_segments too or None, not {self.segments!r}, {self.fallback_segments!r}")
+
+
+_SEGMENTS = ("hough", "lsd")
 
 
 @dataclass
@@ -104,7 +104,7 @@ class CutRegion:
 class Detection:
     candidates: list[Candidate]  # duplicates removed; the best edge evidence first
     cut_regions: list[CutRegion]
-    diagnostics: dict  # noise_gray, canny, n_segments, n_line_groups, n_candidates, n_partial_regions
+    diagnostics: dict  # noise_gray, canny (None with LSD), n_segments, n_line_groups, n_candidates, n_partial_regions
 
 
 def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
@@ -120,19 +120,20 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
     work = cv2.resize(gray[: h // k * k, : w // k * k], (w // k, h // k), interpolation=cv2.INTER_AREA) if k > 1 else gray
     blurred = cv2.GaussianBlur(work, (0, 0), p.pre_blur_px) if p.pre_blur_px > 0 else work
     noise = noise_sigma(work)
-    high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, 8.0 * noise)
-    low = p.canny_low if p.canny_low is not None else 0.5 * high
-    edges = cv2.Canny(blurred, low, high, L2gradient=True)
-    found = []
-    if p.segments in ("lsd", "both"):
-        ls = _lsd().detect(blurred)[0]
-        ls = np.zeros((0, 4)) if ls is None else np.asarray(ls, dtype=float).reshape(-1, 4)
-        found.append(ls[np.hypot(ls[:, 2] - ls[:, 0], ls[:, 3] - ls[:, 1]) >= p.lsd_min_length_px / k])
-    if p.segments in ("hough", "both"):
+    if p.segments == "lsd":
+        # (a detector per call: one shared object would not be safe across threads)
+        segs = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD).detect(blurred)[0]
+        segs = np.zeros((0, 4)) if segs is None else np.asarray(segs, dtype=float).reshape(-1, 4)
+        segs = segs[np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]) >= p.lsd_min_length_px / k]
+        canny = None
+    else:
+        high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, 8.0 * noise)
+        low = p.canny_low if p.canny_low is not None else 0.5 * high
+        canny = (float(low), float(high))
+        edges = cv2.Canny(blurred, low, high, L2gradient=True)
         votes = max(10, int(round(p.hough_threshold / k)))
-        hs = cv2.HoughLinesP(edges, 1, np.pi / 360, votes, None, p.hough_min_length_px / k, p.hough_max_gap_px / k)
-        found.append(np.zeros((0, 4)) if hs is None else np.asarray(hs, dtype=float).reshape(-1, 4))
-    segs = np.concatenate(found)
+        segs = cv2.HoughLinesP(edges, 1, np.pi / 360, votes, None, p.hough_min_length_px / k, p.hough_max_gap_px / k)
+        segs = np.zeros((0, 4)) if segs is None else np.asarray(segs, dtype=float).reshape(-1, 4)
     segs = segs * k + 0.5 * (k - 1)  # working pixel i covers input pixels k i .. k i + k - 1
 
     min_area = p.min_area_frac * w * h
@@ -149,19 +150,9 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
         c.evidence = float(e)
     cands = _dedupe(hough + contour)
     cands.sort(key=lambda c: -c.evidence)  # stable: Hough first among equals
-    diag = dict(noise_gray=round(noise, 3), canny=(float(low), float(high)), n_segments=len(segs), detect_scale=k)
+    diag = dict(noise_gray=round(noise, 3), canny=canny, n_segments=len(segs), detect_scale=k)
     diag.update(n_line_groups=len(groups), n_candidates=len(cands), n_partial_regions=len(cut))
     return Detection(cands, cut, diag)
-
-
-_LSD = None
-
-
-def _lsd():
-    global _LSD
-    if _LSD is None:
-        _LSD = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
-    return _LSD
 
 
 def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: float, n: int = 24, scale: int = 1) -> np.ndarray:

@@ -157,13 +157,13 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             if len(epts) < max(8, 0.3 * len(s)):
                 return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
             first, n0, c0 = it == 0 and ransac, normals[j], offsets[j]
-            rising_pts = epts[sgn[good] > 0] if p.edge_model == "either" and first else epts
-            if len(rising_pts) < len(epts) and len(rising_pts) >= max(8, 0.3 * len(s)):
+            rise = sgn[good] > 0 if first and p.edge_model == "either" else None
+            if rise is not None and not rise.all() and rise.sum() >= max(8, 0.3 * len(s)):
                 # the line through the rising steps first (the target's own edge), then all
                 # points from it: falling steps off it (the far side of a thin light gap to
                 # darker clutter, where the gap's own step is too weak) are outliers, whichever
                 # half of the side they hold
-                start = _robust_line(rising_pts, n0, c0, f, first=True)
+                start = _robust_line(epts[rise], n0, c0, f, first=True)
                 if start is not None:
                     first, n0, c0 = False, start[0], start[1]
             fit = _robust_line(epts, n0, c0, f, first=first)
@@ -174,13 +174,11 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             support[j] = inl.sum() / len(s)
             contrast[j] = _median(con[good])
             lv_in[j], lv_out[j] = _median(lvl[0][good]), _median(lvl[1][good])
-
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
             npts[j] = int(inl.sum())
             rising[j] = float(np.mean(sgn[good] > 0))
             if p.max_bow_px is not None and it == p.refine_iterations - 1:
                 arcs[j] = ((epts[inl] @ np.array([-n1[1], n1[0]])) * f, res_px[inl])
-
         normals, offsets = new_n, new_c
     corners = intersections(normals, offsets)
     if corners is None:
