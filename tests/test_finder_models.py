@@ -180,3 +180,59 @@ def test_rectangle_shape_recovers_a_rectangle_at_any_pose():
             ang, asp = rectangle_shape(X[:, :2] / X[:, 2:])
             assert abs(min(ang, 180 - ang) - min(shape_deg, 180 - shape_deg)) < 1e-6, (shape_deg, ang)
             assert abs(asp - w / h) < 1e-6, asp
+
+
+def test_a_side_partly_hidden_by_dark_clutter():
+    # a dark blob (30) against the lower half of the target's (40) right side: no edge there,
+    # dark on both sides. The side's edge is hidden, not elsewhere: with min_seen_support its
+    # half in view holds it; without, the side is short of min_support
+    clutter = np.array([[222.0, 110.0], [260.0, 104.0], [295.0, 130.0], [300.0, 180.0], [270.0, 205.0], [222.0, 200.0]])
+    img = _draw([(TARGET, 40.0), (clutter, 30.0)])
+    g = img.astype(np.float32)
+    start = TARGET + np.array([[1.0, -1.0], [-1.5, 1.0], [1.0, 1.5], [-1.0, -1.0]])
+    base = dict(local_contrast_px=3.0, edge_model="either")
+    strict = refine(g, CAM, start, RefineParams(**base))
+    seen = refine(g, CAM, start, RefineParams(**base, min_seen_support=0.3))
+    assert not strict.ok and "support" in strict.why, strict.why
+    assert seen.ok, seen.why
+    assert seen.support[1] < 0.6 and seen.support[1] + seen.hidden[1] > 0.9, (seen.support, seen.hidden)
+    assert _err(CAM.project(seen.corners_xy), TARGET) < 0.3
+    ex = extract(img, CAM)  # the extractor's defaults (min_seen_support 0.4)
+    assert ex.found, ex.reason
+    assert ex.diagnostics["hidden_sides"] == 1
+    assert _err(ex.corners_px, TARGET) < 0.3
+
+
+def test_a_side_over_a_light_or_pale_surface_is_not_hidden():
+    # (a) a quadrilateral round the target (grey 40, 90-170 px across) and the light ground
+    # beyond it up to a dark region's edge (x 262): its top and bottom sides run on over light
+    # ground, which is no hidden edge
+    target = _rect(90.0, 70.0, 170.0, 150.5)
+    g = _draw([(target, 40.0), (_rect(262.0, 0.0, 320.0, 240.0), 60.0)]).astype(np.float32)
+    wider = _rect(90.0, 70.0, 262.0, 150.5)
+    r = refine(g, CAM, wider, RefineParams(local_contrast_px=3.0, edge_model="either", min_seen_support=0.3, refine_iterations=1), ransac=False)
+    assert not r.ok and "support" in r.why, r.why
+    assert r.support[0] < 0.6 and r.support[2] < 0.6 and r.hidden[0] == 0.0 and r.hidden[2] == 0.0, (r.support, r.hidden)
+    # (b) a pale target (170 on 200): clutter of its own level against its right side counts as
+    # hidden only for a target clearly darker than its surround (2 x min_contrast_gray)
+    clutter = np.array([[222.0, 102.0], [300.0, 102.0], [300.0, 200.0], [222.0, 200.0]])
+    g = _draw([(TARGET, 170.0), (clutter, 170.0)]).astype(np.float32)
+    r = refine(g, CAM, TARGET, RefineParams(local_contrast_px=3.0, edge_model="either", min_seen_support=0.3), ransac=False)
+    assert not r.ok and "support" in r.why, r.why
+    assert r.hidden[1] == 0.0
+
+
+def test_the_bow_of_an_arc_not_of_a_few_stray_points():
+    from sensiservo.vision.refine import _bow
+
+    t = np.linspace(0.0, 100.0, 80)
+    h = 50.0
+    # an arc of 2 px sagitta (residuals from its chord line: parabola less its mean)
+    arc = 2.0 * ((t - h) / h) ** 2
+    arc -= np.polyval(np.polyfit(t, arc, 1), t)
+    assert abs(_bow(t, arc) - 2.0) < 0.15
+    # a straight edge with 4 stray points 2.5 px off near one end (clutter at a corner)
+    d = np.random.default_rng(0).normal(0.0, 0.1, len(t))
+    d[-4:] += 2.5
+    d -= np.polyval(np.polyfit(t, d, 1), t)
+    assert _bow(t, d) < 0.3

@@ -55,9 +55,15 @@ __all__ = [
 
 _STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams}
 # the extractor's edges are tested by their local contrast (a side of a real target is often
-# bordered by a thin light margin and then dark clutter: ``RefineParams.local_contrast_px``)
-# and straight (``max_bow_px``: the tangent quadrilateral of a dark disc is no target)
-_STAGE_DEFAULTS = {"refine": RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.15, max_rms_px=1.5, max_bow_px=0.5)}
+# bordered by a thin light margin and then dark clutter: ``RefineParams.local_contrast_px``),
+# may be partly hidden by dark clutter (``min_seen_support``), and are straight (``max_bow_px``:
+# the tangent quadrilateral of a dark disc is no target; 1.5 % of a side allows an
+# uncalibrated lens's bend)
+_STAGE_DEFAULTS = {
+    "refine": RefineParams(
+        local_contrast_px=3.0, edge_model="either", max_strip_share=0.15, max_rms_px=1.5, max_bow_px=0.5, max_bow_frac=0.015, min_seen_support=0.4
+    )
+}
 
 
 @dataclass(frozen=True, init=False)
@@ -145,7 +151,8 @@ def extract(
         # the reduced search found nothing that holds: search the full resolution
         search = _search(gray, gray_f, camera, p, dataclasses.replace(p.detect, max_detect_px=None))
     ex = _choose(*search, gray_f, camera, p, previous, reference, t_start)
-    if ex.found or p.detect.fallback_segments in (None, p.detect.segments):
+    hidden = ex.found and ex.diagnostics["hidden_sides"] > 0
+    if (ex.found and not hidden) or p.detect.fallback_segments in (None, p.detect.segments):
         return ex
     # no candidate of these segments held: search once more with the other line detector (the
     # probabilistic Hough transform's walk along a line clears the edge pixels of the sides it
@@ -154,6 +161,10 @@ def extract(
     dp = dataclasses.replace(p.detect, segments=p.detect.fallback_segments, fallback_segments=None)
     again = _choose(*_search(gray, gray_f, camera, p, dp), gray_f, camera, p, previous, reference, t_start)
     again.diagnostics["fallback_segments"] = dp.segments
+    if hidden and not (again.found and again.diagnostics["hidden_sides"] == 0):
+        # a target whose side is partly hidden (``RefineParams.min_seen_support``) holds unless
+        # the other search finds one with all its edges in view
+        return ex
     return again
 
 
@@ -226,6 +237,7 @@ def _choose(
             )
         if previous is None and (why := cut_off_target(poly_area(corners_px), r.inside_gray, r.outside_gray, cut, ip)):
             return _fail(f"partly_out_of_view: {why}", diag, t_start)
+        diag["hidden_sides"] = int(np.sum(r.support < full.min_support))
         return _success(r, cand, camera, previous, diag, t_start, reference)
 
     if last_why is not None:

@@ -40,6 +40,11 @@ class RefineParams:
     min_corner_angle_deg: float = 25.0
     # acceptance
     min_support: float = 0.6  # share of a side's profiles that show the edge and fit the line
+    # None, or the least support of a side whose other profiles may count towards
+    # ``min_support`` where they are *dark beyond* (``_dark_beyond``: no edge, and dark on both
+    # sides, as dark as the target: clutter against that part of the side hides the edge
+    # there, it is not elsewhere); one side of the four at most
+    min_seen_support: float | None = None
     min_contrast_gray: float = 20.0
     max_rms_px: float = 1.0
     max_bow_px: float | None = None  # the largest bow of an edge (px), + max_bow_frac x its length
@@ -67,6 +72,8 @@ class RefineParams:
             raise ValueError("RefineParams: need 0 < centroid_halfwidth_px <= profile_halfwidth_px - 1")
         if not (0 < self.min_support <= 1):
             raise ValueError("RefineParams.min_support must lie in (0, 1]")
+        if self.min_seen_support is not None and not (0 < self.min_seen_support <= self.min_support):
+            raise ValueError("RefineParams.min_seen_support must be None or lie in (0, min_support]")
         if self.local_contrast_px is not None and self.local_contrast_px < 1:
             raise ValueError("RefineParams.local_contrast_px must be None or >= 1")
         if self.sample_step_px <= 0 or self.refine_iterations < 1:
@@ -90,6 +97,7 @@ class Refined:
     inside_gray: float = np.nan  # median grey level just inside / outside the edges
     outside_gray: float = np.nan
     rising_share: np.ndarray | None = None  # (4,) per edge, share of the supported profiles whose step rises outward
+    hidden: np.ndarray | None = None  # (4,) per edge, share of the profiles dark beyond (``RefineParams.min_seen_support``)
 
     def edge_weight(self, falling: float = 0.5) -> float:
         """The least, over the 4 edges, of the edge support with the points where the edge
@@ -127,6 +135,8 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     npts = np.zeros(4, dtype=int)
     lv_in, lv_out = np.zeros(4), np.zeros(4)
     rising = np.zeros(4)
+    hidden = np.zeros(4)  # share of a side's profiles dark beyond (``min_seen_support``)
+    unseen: dict = {}  # the last pass's profiles of the sides short of ``min_support``
     arcs: list = [None] * 4  # the last pass's inliers of each side: (position along it, residual) px
     for it in range(p.refine_iterations):
         corners = intersections(normals, offsets)
@@ -177,6 +187,8 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
             npts[j] = int(inl.sum())
             rising[j] = float(np.mean(sgn[good] > 0))
+            if p.min_seen_support is not None and it == p.refine_iterations - 1 and support[j] < p.min_support:
+                unseen[j] = (uv, nv, good)
             if p.max_bow_px is not None and it == p.refine_iterations - 1:
                 arcs[j] = ((epts[inl] @ np.array([-n1[1], n1[0]])) * f, res_px[inl])
         normals, offsets = new_n, new_c
@@ -184,11 +196,20 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     if corners is None:
         return Refined(False, "parallel edges")
     uv_c = _project(camera, corners)
-    r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, float(np.median(lv_in)), float(np.median(lv_out)), rising)
+    # (the target's levels from all 4 sides: a side may have a falling step where it has one)
+    level_in, level_out = float(np.median(lv_in)), float(np.median(lv_out))
+    for j, (uv, nv, good) in unseen.items():
+        # (only for a target clearly darker than its surround: on a pale one, noise and shading
+        # would pass for dark)
+        if level_out - level_in >= 2 * p.min_contrast_gray:
+            hidden[j] = _dark_beyond(gray_f, uv, nv, good, R + 1.0, level_in, level_out)
+    r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, level_in, level_out, rising, hidden)
     if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
         r.ok, r.why = False, "not a convex quadrilateral"
-    elif np.any(support < p.min_support):
-        r.ok, r.why = False, f"edge support {np.round(support, 2).tolist()} < {p.min_support}"
+    elif np.any(support < p.min_support) and (
+        p.min_seen_support is None or np.sum(support < p.min_support) > 1 or np.any((support < p.min_seen_support) | (support + hidden < p.min_support))
+    ):
+        r.ok, r.why = False, f"edge support {np.round(support, 2).tolist()} < {p.min_support}" + (f" (dark beyond: {np.round(hidden, 2).tolist()})" if p.min_seen_support is not None else "")
     elif np.any(contrast < p.min_contrast_gray):
         r.ok, r.why = False, f"edge contrast {np.round(contrast, 1).tolist()} < {p.min_contrast_gray}"
     elif np.any(rms > p.max_rms_px):
@@ -200,6 +221,28 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     return r
 
 
+def _dark_beyond(gray_f: np.ndarray, uv: np.ndarray, nv: np.ndarray, good: np.ndarray, d_px: float, level_in: float, level_out: float) -> float:
+    """The share of a side's profiles (at ``uv``, outward ``nv``) that show no edge (not
+    ``good``: an edge off the line is no hidden edge) and are dark beyond: the grey levels
+    ``d_px`` inside and outside both nearer the quadrilateral's inside level ``level_in``
+    than its outside level ``level_out`` (the medians over its sides), and the outside less
+    than a quarter of that step above the inside. A side running on over a light surface (a
+    card round the target) is not hidden there."""
+    rest = ~good
+    if not rest.any() or not level_out > level_in:
+        return 0.0
+    pts = np.concatenate([uv[rest] + d_px * nv[rest], uv[rest] - d_px * nv[rest]]).astype(np.float32)
+    h, w = gray_f.shape
+    seen = np.all((pts >= 0) & (pts <= np.array([w - 1, h - 1], np.float32)), axis=1)
+    v = cv2.remap(gray_f, pts[None, :, 0], pts[None, :, 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+    m = int(rest.sum())
+    step = level_out - level_in
+    out, inn = v[:m], v[m:]
+    # and no rise across it of a quarter of the target's step (a weak edge on a pale target is not hidden)
+    dark = seen[:m] & seen[m:] & (np.maximum(out, inn) <= level_in + 0.5 * step) & (out - inn <= 0.25 * step)
+    return float(dark.sum() / len(uv))
+
+
 def _bow(t_px: np.ndarray, d_px: np.ndarray) -> float:
     """The bow (px) of a side's inliers, at position ``t_px`` along it with residual ``d_px``
     from its line: the largest deviation over their extent of the parabola through them. A
@@ -208,11 +251,18 @@ def _bow(t_px: np.ndarray, d_px: np.ndarray) -> float:
     the line fit leaves no constant or linear part in the residuals; np.polyfit costs ~40 us.)"""
     if len(t_px) < 8:
         return 0.0
+    half = 0.5 * float(t_px.max() - t_px.min())
+    if len(t_px) >= 32:
+        # on the medians of 8 stretches along the side: a few stray points near an end (clutter
+        # at a corner) pull the least-squares parabola, a bend moves a stretch
+        o = np.argsort(t_px)
+        t_px = np.array([_median(b) for b in np.array_split(t_px[o], 8)])
+        d_px = np.array([_median(b) for b in np.array_split(d_px[o], 8)])
+        d_px = d_px - np.polyval(np.polyfit(t_px, d_px, 1), t_px)
     t = t_px - t_px.mean()
     q = t * t
     q -= q.mean()
     c2 = float(d_px @ q) / max(float(q @ q), 1e-12)
-    half = 0.5 * float(t.max() - t.min())
     return abs(c2) * half * half
 
 

@@ -50,6 +50,7 @@ def local_search(gray_f: np.ndarray, camera: Camera, guess_px: np.ndarray, rp: R
         sample_step_px=max(p.coarse_step_px, rp.sample_step_px),
         refine_iterations=2,
         min_support=p.coarse_support_frac * rp.min_support,
+        min_seen_support=None if rp.min_seen_support is None else p.coarse_support_frac * rp.min_seen_support,
     )
     r = refine(gray_f, camera, clockwise(guess_px), wide)
     if not r.ok:
