@@ -236,3 +236,24 @@ def test_the_bow_of_an_arc_not_of_a_few_stray_points():
     d[-4:] += 2.5
     d -= np.polyval(np.polyfit(t, d, 1), t)
     assert _bow(t, d) < 0.3
+
+
+def test_two_short_pieces_of_one_side_make_one_line():
+    # the two ends of a side seen in view (its middle hidden by clutter), 28 px each: their
+    # ends 0.3 px off the line (the detector's own scatter) turn them 2.4 deg apart,
+    # beyond the 2 deg tolerance, yet both lie on the side's line
+    from sensiservo.vision.detect import DetectParams, _group_segments
+
+    d = np.array([np.cos(np.radians(60.0)), np.sin(np.radians(60.0))])
+    n = np.array([-d[1], d[0]])
+    a0 = np.array([150.0, 40.0])
+    p1 = np.concatenate([a0 - 0.3 * n, a0 + 28 * d + 0.3 * n])
+    p2 = np.concatenate([a0 + 80 * d + 0.3 * n, a0 + 108 * d - 0.3 * n])
+    segs = np.array([p1, p2])
+    ang = lambda s: np.degrees(np.arctan2(s[3] - s[1], s[2] - s[0]))  # noqa: E731
+    assert 2.2 < abs(ang(p1) - ang(p2)) < 2.6
+    assert len(_group_segments(segs, CAM, DetectParams(group_angle_px=0.0))) == 2
+    (g,) = _group_segments(segs, CAM, DetectParams())  # group_angle_px 0.5: + 1 deg at 28 px
+    # the merged line is the side's (within 0.6 px over the whole side)
+    ends = CAM.normalize(np.array([a0, a0 + 108 * d]))
+    assert np.max(np.abs(ends @ g.n - g.c)) * CAM.fx < 0.6

@@ -59,6 +59,7 @@ class DetectParams:
     max_quads: int = 50_000  # quadrilaterals from the corner graph (the first found)
     min_side_coverage: float = 0.3  # least share of every side of a Hough quadrilateral its segments cover
     group_angle_deg: float = 2.0
+    group_angle_px: float = 0.5  # + the angle of this many px over a segment's length (rad = px / length)
     # 4 lines pair into 2 "opposite" pairs: each pair at most this far from parallel (a
     # rectangle tilted by 60 deg has opposite sides up to ~60 deg apart in the image)...
     max_opposite_angle_deg: float = 60.0
@@ -234,7 +235,9 @@ def _group_segments(segs: np.ndarray, camera: Camera, p: DetectParams) -> list[_
     ends = camera.normalize(segs.reshape(-1, 2)).reshape(-1, 2, 2)
     f = 0.5 * (camera.fx + camera.fy)
     tol = p.group_dist_px / f
-    cos_tol = np.cos(np.radians(p.group_angle_deg))
+    # a short segment's direction is only as good as its ends (about a pixel each): the angle
+    # tolerance widens by the angle of 1 px over its length
+    cos_tol = np.cos(np.radians(p.group_angle_deg) + p.group_angle_px / np.maximum(lengths, 1.0))
     groups: list[_Group] = []
     for i in np.argsort(-lengths):
         a, b = ends[i]
@@ -244,7 +247,7 @@ def _group_segments(segs: np.ndarray, camera: Camera, p: DetectParams) -> list[_
             continue
         d = d / nd
         for g in groups:
-            if abs(d @ np.array([-g.n[1], g.n[0]])) >= cos_tol and abs(a @ g.n - g.c) < tol and abs(b @ g.n - g.c) < tol:
+            if abs(d @ np.array([-g.n[1], g.n[0]])) >= cos_tol[i] and abs(a @ g.n - g.c) < tol and abs(b @ g.n - g.c) < tol:
                 g.pts.append((a, b))
                 g.wts.append(lengths[i])
                 g.length += lengths[i]
