@@ -73,30 +73,40 @@ def test_cut_region_of_about_the_targets_size_is_not_taken_for_the_target():
 
 @pytest.mark.skipif(not MIRE2.is_dir(), reason=f"{MIRE2} is missing (Debian package visp-images-data)")
 def test_mire2_detection_rate_and_accuracy():
-    """Every 10th frame of mire-2 with a reference: the rate and accuracy measured with
-    scripts/vision_real.py --step 10 (docs/vision.md, "Real photographs: status"); the error of
-    a frame is over the best of the 4 cyclic labellings (the square has no marked corner)."""
+    """Every mire-2 frame with a reference, split as scripts/vision_real.py splits them
+    (``frame_class``): the rates and accuracy it measures (docs/vision.md, "Real photographs:
+    status"), against the issue's targets (isolated >= 95 % found; with dark clutter touching
+    the sides >= 90 % within 3 px). The error of a frame is over the best of the 4 cyclic
+    labellings (the square has no marked corner). ~80 s."""
     ref = json.loads(REF.read_text())["frames"]
+    frame_class = _frame_class()
     cam = nominal_camera(384, 288)
-    found, wrong, errs = 0, 0, []
-    keys = [k for k, c in sorted(ref.items()) if c is not None and int(k) % 10 == 0]
-    for key in keys:
+    n = {"isolated": 0, "clutter": 0}
+    found, wrong = dict(n), dict(n)
+    errs = []
+    for key, c in sorted(ref.items()):
+        if c is None:
+            continue
         g = cv2.imread(str(MIRE2 / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
+        r = np.asarray(c)
+        cls = frame_class(g, r)
+        n[cls] += 1
         ex = extract(g, cam)
         if not ex.found:
             continue
-        r = np.asarray(ref[key])
         e = min((np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - r, axis=1) for k in range(4)), key=np.max)
         if e.max() > 3.0:
-            wrong += 1
+            wrong[cls] += 1
         else:
-            found += 1
+            found[cls] += 1
             errs.append(e)
-    assert len(keys) == 50
-    # measured 43 and 1 (frame 170: 3.1 px off here, and 4.2 px against the ViSP reference; on
-    # 2026-12-17 before the LSD fallback 41 and 0, on 2026-12-15 31 and 0)
-    assert found >= 41 and wrong <= 1, (found, wrong)
-    # measured median 0.91 px, p90 1.42 px: mostly this reference's own offset of ~1 px
+    assert n == {"isolated": 82, "clutter": 415}, n
+    # measured: isolated 82 of 82, 0 wrong; clutter 380 of 415 (91.6 %), 2 wrong (frames 0170
+    # and 0198, 3.1 px off here). Before the hidden-side and short-segment rules (2026-12-17
+    # evening) 80 and 348 (84 %); on 2026-12-15 289 of the 497 frames in all
+    assert found["isolated"] >= 0.95 * n["isolated"] and wrong["isolated"] == 0, (found, wrong)
+    assert found["clutter"] >= 0.90 * n["clutter"] and wrong["clutter"] <= 3, (found, wrong)
+    # measured median 0.90 px, p90 1.43 px: mostly this reference's own offset of ~1 px
     # (docs/vision.md); the ViSP edge reference and the synthetic photographs measure the
     # accuracy (below, and tests/test_composite.py)
     e = np.concatenate(errs)

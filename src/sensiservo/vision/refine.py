@@ -255,10 +255,14 @@ def _bow(t_px: np.ndarray, d_px: np.ndarray) -> float:
     if len(t_px) >= 32:
         # on the medians of 8 stretches along the side: a few stray points near an end (clutter
         # at a corner) pull the least-squares parabola, a bend moves a stretch
-        o = np.argsort(t_px)
-        t_px = np.array([_median(b) for b in np.array_split(t_px[o], 8)])
-        d_px = np.array([_median(b) for b in np.array_split(d_px[o], 8)])
-        d_px = d_px - np.polyval(np.polyfit(t_px, d_px, 1), t_px)
+        # (one median call over 8 equal stretches; the few points past 8 x their size are left
+        # out at both ends alike)
+        k = len(t_px) // 8
+        o = np.argsort(t_px)[(len(t_px) - 8 * k) // 2 :][: 8 * k]
+        t_px = np.median(t_px[o].reshape(8, k), axis=1)
+        d_px = np.median(d_px[o].reshape(8, k), axis=1)
+        tc = t_px - t_px.mean()
+        d_px = d_px - d_px.mean() - tc * (float(tc @ d_px) / float(tc @ tc))  # their own line removed
     t = t_px - t_px.mean()
     q = t * t
     q -= q.mean()
