@@ -5,7 +5,10 @@ Ideal mover; feature level = exact projection + the scenario's pixel noise (the 
 identity known); image mode = rendered frames, the extractor, identity from the target's
 geometry.
 
-    PYTHONPATH=src python scripts/image_vs_features.py [--methods proposed ibvs] [--steps 100]
+    PYTHONPATH=src python scripts/image_vs_features.py [--methods proposed ibvs] [--steps 100] [--target marker]
+
+``--target marker``: the same cases on a 200 mm tag36h11 marker (id 0) instead of the paper's
+rectangle; its corners carry their own identity (docs/vision.md, "Markers").
 """
 
 from __future__ import annotations
@@ -14,7 +17,10 @@ import argparse
 import math
 
 from sensiservo.sim.experiment import run_method
+from sensiservo.sim.scenario import Scenario
 from sensiservo.sim.suite import canonical_cases
+
+MARKER = {"kind": "marker", "family": "tag36h11", "id": 0, "side_mm": 200.0}
 
 
 def cell(run) -> str:
@@ -28,10 +34,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--methods", nargs="+", default=["proposed", "ibvs"])
     ap.add_argument("--steps", type=int, default=100, help="the scenario's step budget")
+    ap.add_argument("--target", choices=["rectangle", "marker"], default="rectangle")
     a = ap.parse_args()
     print("| case | method | feature level | image mode |\n|---|---|---|---|")
     for case in canonical_cases():
         sc = case.scenario(a.steps)
+        if a.target == "marker":
+            sc = Scenario.model_validate({**sc.model_dump(), "target": MARKER})
         for m in a.methods:
             feat = run_method(m, sc, features_only=True, arm=False)
             img = run_method(m, sc, features_only=False, arm=False)
