@@ -235,8 +235,8 @@ def _group_segments(segs: np.ndarray, camera: Camera, p: DetectParams) -> list[_
     ends = camera.normalize(segs.reshape(-1, 2)).reshape(-1, 2, 2)
     f = 0.5 * (camera.fx + camera.fy)
     tol = p.group_dist_px / f
-    # a short segment's direction is only as good as its ends (about a pixel each): the angle
-    # tolerance widens by the angle of 1 px over its length
+    # a short segment's direction is only as good as its ends (a fraction of a pixel each): the
+    # angle tolerance widens by the angle of ``group_angle_px`` over its length
     cos_tol = np.cos(np.radians(p.group_angle_deg) + p.group_angle_px / np.maximum(lengths, 1.0))
     groups: list[_Group] = []
     for i in np.argsort(-lengths):
