@@ -25,6 +25,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from sensiservo.sim.composite_eval import cyclic_corner_offsets
 from sensiservo.vision.extract import extract
 from sensiservo.vision.nominal import nominal_camera
 from sensiservo.vision.quad import outward_normals
@@ -83,7 +84,7 @@ def main() -> None:
         if not ex.found:
             res = ex.reason.split(":")[0]
         else:
-            d = min((np.roll(ex.corners_px, -k, axis=0) - r for k in range(4)), key=lambda d: np.linalg.norm(d, axis=1).max())
+            d = cyclic_corner_offsets(ex.corners_px, r)
             e = np.linalg.norm(d, axis=1)
             res = "wrong" if e.max() > a.wrong_px else "found"
             if res == "found":

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from sensiservo.sim.composite_eval import cyclic_corner_error
 from sensiservo.vision.extract import extract
 from sensiservo.vision.identity import frames_around
 from sensiservo.vision.nominal import nominal_camera
@@ -36,7 +37,7 @@ def _rect(x0, y0, x1, y1):
 
 
 def _err(found, truth):
-    return min(np.linalg.norm(np.roll(found, -k, axis=0) - truth, axis=1).max() for k in range(4))
+    return cyclic_corner_error(found, truth).max()
 
 
 CAM = nominal_camera(W, H)

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
+from sensiservo.sim.composite_eval import cyclic_corner_error
 from sensiservo.vision.camera import Camera
 from sensiservo.vision.detect import CutRegion
 from sensiservo.vision.extract import ExtractParams, extract
@@ -53,7 +54,7 @@ def test_local_contrast_supports_a_side_with_a_thin_light_margin():
     assert err[[0, 3]].max() < 0.01 and err[[1, 2]].max() < 0.3, err
     ex = extract(img, cam)  # the extractor's default measures contrast locally
     assert ex.found, ex.reason
-    e = min(np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - truth, axis=1).max() for k in range(4))
+    e = cyclic_corner_error(ex.corners_px, truth).max()
     assert e < 0.3
 
 
@@ -94,7 +95,7 @@ def test_mire2_detection_rate_and_accuracy():
         ex = extract(g, cam)
         if not ex.found:
             continue
-        e = min((np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - r, axis=1) for k in range(4)), key=np.max)
+        e = cyclic_corner_error(ex.corners_px, r)
         if e.max() > 3.0:
             wrong[cls] += 1
         else:
@@ -149,7 +150,7 @@ def test_mire2_isolated_accuracy_against_the_visp_edge_reference():
         if not ex.found:
             continue
         r = np.asarray(me[key])
-        e = min((np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - r, axis=1) for k in range(4)), key=np.max)
+        e = cyclic_corner_error(ex.corners_px, r)
         assert e.max() < 3.0, (key, e)
         found += 1
         errs.append(e)
@@ -166,10 +167,11 @@ def test_mire2_isolated_frames_the_hough_search_misses(key):
     for a clear side (the transform's walk along another line eats its edge pixels), so no
     candidate is the square: the LSD search (``DetectParams.fallback_segments``) finds it,
     within 1.5 px of ViSP's edge reference (measured 0.3-1.03 px). All six were not found
-    until 2026-12-17 (nor were 0264, still not found, and 0372, with no ViSP reference)."""
+    until 2026-12-17 (nor were 0264, found since the bow test of that late evening, and 0372,
+    with no ViSP reference)."""
     me = json.loads(VISP_REF.read_text())["frames"]
     g = cv2.imread(str(MIRE2 / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
     ex = extract(g, nominal_camera(384, 288))
     assert ex.found, ex.reason
-    e = min(np.linalg.norm(np.roll(ex.corners_px, -k, axis=0) - np.asarray(me[key]), axis=1).max() for k in range(4))
+    e = cyclic_corner_error(ex.corners_px, me[key]).max()
     assert e < 1.5, e

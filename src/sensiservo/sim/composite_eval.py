@@ -21,7 +21,7 @@ from ..vision.markers import detect_markers
 from ..vision.nominal import nominal_camera
 from .composite import CompositeImage, composite
 
-__all__ = ["WRONG_PX", "Stats", "cyclic_corner_error", "evaluate_finder", "evaluate_markers", "false_markers"]
+__all__ = ["WRONG_PX", "Stats", "cyclic_corner_offsets", "cyclic_corner_error", "evaluate_finder", "evaluate_markers", "false_markers"]
 
 WRONG_PX = 3.0
 
@@ -87,10 +87,16 @@ class Stats:
         return {k: v for k, v in self.outcomes.most_common() if k not in ("found", "wrong")}
 
 
+def cyclic_corner_offsets(found_px: np.ndarray, truth_px: np.ndarray) -> np.ndarray:
+    """``found - truth`` (4, 2) for the cyclic relabelling of ``found_px`` with the smallest
+    largest corner distance (a plain rectangle has no marked corner)."""
+    f, t = np.asarray(found_px, float), np.asarray(truth_px, float)
+    return min((np.roll(f, -k, axis=0) - t for k in range(4)), key=lambda d: np.linalg.norm(d, axis=1).max())
+
+
 def cyclic_corner_error(found_px: np.ndarray, truth_px: np.ndarray) -> np.ndarray:
     """Per-corner distance (4,) for the cyclic relabelling of ``found_px`` with the smallest maximum."""
-    f, t = np.asarray(found_px, float), np.asarray(truth_px, float)
-    return min((np.linalg.norm(np.roll(f, -k, axis=0) - t, axis=1) for k in range(4)), key=np.max)
+    return np.linalg.norm(cyclic_corner_offsets(found_px, truth_px), axis=1)
 
 
 def _short_reason(reason: str) -> str:

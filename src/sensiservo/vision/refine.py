@@ -20,7 +20,7 @@ import numpy as np
 
 from . import kernels
 from .camera import _UNDISTORT_CRITERIA, Camera
-from .quad import clockwise, is_convex_cw, poly_area
+from .quad import clockwise, is_convex_cw, outward_normals, poly_area
 
 __all__ = ["RefineParams", "Refined", "refine", "intersections"]
 
@@ -118,16 +118,8 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     False when they are already within a pixel (the tracking pass)."""
     f = 0.5 * (camera.fx + camera.fy)
     xy = camera.normalize(corners_px)  # checks the corners are finite
-    centre = xy.mean(axis=0)
-    normals = np.empty((4, 2))
-    offsets = np.empty(4)
-    for j in range(4):
-        a, b = xy[j], xy[(j + 1) % 4]
-        d = (b - a) / np.linalg.norm(b - a)
-        n = np.array([d[1], -d[0]])
-        if n @ (centre - a) > 0:  # outward
-            n = -n
-        normals[j], offsets[j] = n, n @ a
+    normals = outward_normals(xy)
+    offsets = np.einsum("ij,ij->i", normals, xy)  # side j through corner j
     W, R = p.profile_halfwidth_px, p.centroid_halfwidth_px
     support = np.zeros(4)
     contrast = np.zeros(4)
@@ -206,9 +198,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, level_in, level_out, rising, hidden)
     if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
         r.ok, r.why = False, "not a convex quadrilateral"
-    elif np.any(support < p.min_support) and (
-        p.min_seen_support is None or np.sum(support < p.min_support) > 1 or np.any((support < p.min_seen_support) | (support + hidden < p.min_support))
-    ):
+    elif _short_of_support(support, hidden, p):
         r.ok, r.why = False, f"edge support {np.round(support, 2).tolist()} < {p.min_support}" + (f" (dark beyond: {np.round(hidden, 2).tolist()})" if p.min_seen_support is not None else "")
     elif np.any(contrast < p.min_contrast_gray):
         r.ok, r.why = False, f"edge contrast {np.round(contrast, 1).tolist()} < {p.min_contrast_gray}"
@@ -221,6 +211,19 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     return r
 
 
+def _short_of_support(support: np.ndarray, hidden: np.ndarray, p: RefineParams) -> bool:
+    """Whether the edges fail ``min_support``: a side short of it, unless (``min_seen_support``)
+    it is the only one, has at least ``min_seen_support`` and its profiles dark beyond
+    (``hidden``) make up the rest."""
+    short = np.flatnonzero(support < p.min_support)
+    if len(short) == 0:
+        return False
+    if p.min_seen_support is None or len(short) > 1:
+        return True
+    j = short[0]
+    return bool(support[j] < p.min_seen_support or support[j] + hidden[j] < p.min_support)
+
+
 def _dark_beyond(gray_f: np.ndarray, uv: np.ndarray, nv: np.ndarray, good: np.ndarray, d_px: float, level_in: float, level_out: float) -> float:
     """The share of a side's profiles (at ``uv``, outward ``nv``) that show no edge (not
     ``good``: an edge off the line is no hidden edge) and are dark beyond: the grey levels
@@ -229,7 +232,7 @@ def _dark_beyond(gray_f: np.ndarray, uv: np.ndarray, nv: np.ndarray, good: np.nd
     than a quarter of that step above the inside. A side running on over a light surface (a
     card round the target) is not hidden there."""
     rest = ~good
-    if not rest.any() or not level_out > level_in:
+    if not rest.any():
         return 0.0
     pts = np.concatenate([uv[rest] + d_px * nv[rest], uv[rest] - d_px * nv[rest]]).astype(np.float32)
     h, w = gray_f.shape
