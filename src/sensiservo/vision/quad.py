@@ -87,9 +87,15 @@ def clockwise(c: np.ndarray) -> np.ndarray:
 def outward_normals(c: np.ndarray) -> np.ndarray:
     """Unit normals ``(4, 2)`` of the sides ``j -> j + 1`` of the convex quadrilateral ``c``,
     pointing away from its centre (either orientation)."""
-    c = np.asarray(c, dtype=float)
-    t = np.roll(c, -1, axis=0) - c
-    n = np.column_stack([t[:, 1], -t[:, 0]]) / np.linalg.norm(t, axis=1, keepdims=True)
-    inward = np.einsum("ij,ij->i", n, c.mean(axis=0) - c) > 0
-    n[inward] *= -1
-    return n
+    # (scalar Python, like poly_area: the refinement calls it for every candidate)
+    p = np.asarray(c, dtype=float).tolist()
+    mx, my = sum(q[0] for q in p) / 4.0, sum(q[1] for q in p) / 4.0
+    out = []
+    for j in range(4):
+        (ax, ay), (bx, by) = p[j], p[(j + 1) % 4]
+        nx, ny = by - ay, ax - bx
+        s = 1.0 / math.hypot(nx, ny)
+        if nx * (mx - ax) + ny * (my - ay) > 0:
+            s = -s
+        out.append((nx * s, ny * s))
+    return np.array(out)

@@ -119,7 +119,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     f = 0.5 * (camera.fx + camera.fy)
     xy = camera.normalize(corners_px)  # checks the corners are finite
     normals = outward_normals(xy)
-    offsets = np.einsum("ij,ij->i", normals, xy)  # side j through corner j
+    offsets = normals[:, 0] * xy[:, 0] + normals[:, 1] * xy[:, 1]  # side j through corner j
     W, R = p.profile_halfwidth_px, p.centroid_halfwidth_px
     support = np.zeros(4)
     contrast = np.zeros(4)
