@@ -390,7 +390,9 @@ def test_batch_engine_gives_the_trial_engines_rows(tmp_path, workers):
         hand_eye_mm=2.0, hand_eye_deg=0.5, scenario=sc,
     ).validate()  # fmt: skip
     assert cp.batchable(cfg, "proposed") and cp.batchable(cfg, "ibvs") and not cp.batchable(cfg, "2.5d")
-    assert not cp.batchable(replace(cfg, mover="arm"), "proposed")
+    assert cp.batchable(replace(cfg, mover="arm"), "proposed")  # the compiled arm (tests/test_batch_arm.py)
+    mj = sc.model_copy(update={"world": sc.world.model_copy(update={"kind": "mujoco"})})
+    assert not cp.batchable(replace(cfg, scenario=mj), "proposed") and not cp.batchable(replace(cfg, features_only=False), "proposed")
     ref = run_api(cfg, tmp_path / "trial")
     got = run_api(cfg, tmp_path / "batch", engine="batch", batch_size=7, workers=workers)
     _same_rows(ref, got)

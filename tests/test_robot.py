@@ -344,7 +344,7 @@ def test_point_to_point_picks_the_smallest_motion(setup, rng):
     arm = setup.arm()
     for q_goal in random_q(rng, robot, 15, margin_deg=20, min_b_deg=20):
         T = robot.fkine(q_goal)
-        ref = robot.ikine_LM(T, q0=setup.q_desired, ilimit=100, slimit=1, tol=1e-18, joint_limits=False)
+        ref = robot.to_rtb().ikine_LM(T, q0=setup.q_desired, ilimit=100, slimit=1, tol=1e-18, joint_limits=False)
         q = arm.solve(T, seed=setup.q_desired, restarts=20)
         assert_pose_close(robot.fkine(q), T, 1e-6, 1e-6)
         if ref.success and np.all((ref.q >= robot.qlim[0]) & (ref.q <= robot.qlim[1])):

@@ -3,7 +3,12 @@
 - :mod:`.up6` -- the DH model (sources and uncertainty in its docstring and docs/robot.md),
   the default hand-eye transform and :func:`paper_setup`;
 - :mod:`.arm` -- :class:`PoseCommandArm` (IK, joint limits, joint-step check, repeatability
-  noise), :func:`camera_motion_to_ee` (eq. 36) and :func:`execute_camera_step`.
+  noise), :func:`camera_motion_to_ee` (eq. 36) and :func:`execute_camera_step`; the reference,
+  on roboticstoolbox's LM search;
+- :mod:`.kinematics` -- :class:`DHChain`: the DH model as arrays, batched forward kinematics and
+  the UP6's closed-form IK (compiled);
+- :mod:`.batch_arm` -- the same arm on that IK, for N arms (:class:`BatchArm`, the batched
+  engine's) or one (:class:`CompiledArm`, the loop's mover's).
 """
 
 from .arm import (
@@ -18,6 +23,8 @@ from .arm import (
     execute_camera_step,
     pose_error,
 )
+from .batch_arm import BatchArm, CompiledArm, solve_poses
+from .kinematics import DHChain
 from .up6 import (
     DEFAULT_T_EC,
     PAPER_DESIRED_DISTANCE,
@@ -33,6 +40,10 @@ from .up6 import (
 )
 
 __all__ = [
+    "BatchArm",
+    "CompiledArm",
+    "DHChain",
+    "solve_poses",
     "CameraStep",
     "JointLimitError",
     "JointStepError",

@@ -18,8 +18,9 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-import roboticstoolbox as rtb
 from spatialmath import SE3, SO3
+
+from .kinematics import DHChain, so3_exp
 
 __all__ = [
     "PoseCommandError",
@@ -32,6 +33,9 @@ __all__ = [
     "CameraStep",
     "execute_camera_step",
     "pose_error",
+    "limit_error",
+    "unreachable_error",
+    "step_error",
 ]
 
 
@@ -49,6 +53,32 @@ class JointLimitError(PoseCommandError):
 
 class JointStepError(PoseCommandError):
     """The IK solution is too far (in some joint) from the current joints for one command."""
+
+
+def limit_error(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, what: str) -> JointLimitError | None:
+    """The refusal of joints ``q`` outside ``[lo, hi]`` (None: inside), naming every joint out."""
+    bad = np.flatnonzero((q < lo) | (q > hi))
+    if not bad.size:
+        return None
+    detail = ", ".join(f"joint {i + 1}: {np.degrees(q[i]):.2f} deg not in [{np.degrees(lo[i]):.1f}, {np.degrees(hi[i]):.1f}]" for i in bad)
+    return JointLimitError(f"{what} violate the joint limits ({detail})")
+
+
+def unreachable_error(t: np.ndarray, tol_m: float, tol_rad: float, restarts: int) -> UnreachablePose:
+    """The refusal of a flange pose at ``t`` (m) no IK candidate reaches."""
+    return UnreachablePose(
+        f"no IK solution reaches the pose (t = {np.round(np.asarray(t) * 1e3, 1).tolist()} mm) to {tol_m:g} m / {tol_rad:g} rad "
+        f"from {'the current joints' if restarts == 0 else f'{restarts + 2} starts'}: out of reach"
+    )
+
+
+def step_error(dq: np.ndarray, max_step: float) -> JointStepError | None:
+    """The refusal of a joint motion ``dq`` (rad) larger than ``max_step`` in some joint (None: within)."""
+    step = np.abs(dq)
+    if not np.any(step > max_step):
+        return None
+    i = int(np.argmax(step))
+    return JointStepError(f"joint {i + 1} would move {np.degrees(step[i]):.1f} deg in one command (max {np.degrees(max_step):.1f})")
 
 
 def pose_error(T_a: SE3, T_b: SE3) -> tuple[float, float]:
@@ -102,12 +132,23 @@ class PoseNoise:
         return self.sigma_mm > 0 or self.sigma_deg > 0
 
     def sample(self, rng: np.random.Generator) -> SE3:
-        t = rng.normal(0.0, self.sigma_mm * 1e-3, 3)
-        w = rng.normal(0.0, np.radians(self.sigma_deg), 3)
+        t, w = self._draw(rng)
         return SE3.Rt(SO3.Exp(w).R, t)
 
+    def sample_matrix(self, rng: np.random.Generator) -> np.ndarray:
+        """:meth:`sample` as a 4x4 array, from the same draws (the compiled arm's)."""
+        t, w = self._draw(rng)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = so3_exp(w[None])[0], t
+        return T
 
-_ETS: "weakref.WeakKeyDictionary[rtb.DHRobot, rtb.ETS]" = weakref.WeakKeyDictionary()
+    def _draw(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        t = rng.normal(0.0, self.sigma_mm * 1e-3, 3)
+        w = rng.normal(0.0, np.radians(self.sigma_deg), 3)
+        return t, w
+
+
+_ETS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()  # rtb.DHRobot -> its rtb.ETS
 
 
 class PoseCommandArm:
@@ -123,7 +164,7 @@ class PoseCommandArm:
 
     def __init__(
         self,
-        robot: rtb.DHRobot,
+        robot,
         q0,
         *,
         max_joint_step_deg: float = 30.0,
@@ -139,6 +180,8 @@ class PoseCommandArm:
         if not (max_joint_step_deg > 0):
             raise ValueError("max_joint_step_deg must be > 0")
         self.robot = robot
+        if isinstance(robot, DHChain):  # our model: the reference solves on its roboticstoolbox twin
+            robot = robot.to_rtb()
         # roboticstoolbox rebuilds the ETS (deep-copying the links, ~1 ms) inside every DHRobot
         # call; solving on one cached ETS per model with the compiled ik_LM is ~20x faster than
         # DHRobot.ikine_LM
@@ -173,11 +216,9 @@ class PoseCommandArm:
 
     # -- IK ----------------------------------------------------------------------------------
     def _check_limits(self, q: np.ndarray, what: str) -> None:
-        bad = np.flatnonzero((q < self._lo) | (q > self._hi))
-        if bad.size:
-            lo, hi = self._lo, self._hi
-            detail = ", ".join(f"joint {i + 1}: {np.degrees(q[i]):.2f} deg not in [{np.degrees(lo[i]):.1f}, {np.degrees(hi[i]):.1f}]" for i in bad)
-            raise JointLimitError(f"{what} violate the joint limits ({detail})")
+        e = limit_error(q, self._lo, self._hi, what)
+        if e is not None:
+            raise e
 
     def _nearest_turn(self, q: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """Each joint's 2 pi k equivalent nearest ``ref`` inside the limits (nearest overall if
@@ -271,11 +312,7 @@ class PoseCommandArm:
             return min(ok, key=lambda q: (np.max(np.abs(q - seed)), np.linalg.norm(q - seed)))
         if found:
             self._check_limits(min(found, key=lambda q: np.max(np.abs(q - seed))), "IK solution joints")
-        t = T_base_ee.t
-        raise UnreachablePose(
-            f"no IK solution reaches the pose (t = {np.round(t * 1e3, 1).tolist()} mm) to {self.tol_m:g} m / {self.tol_rad:g} rad "
-            f"from {'the current joints' if restarts == 0 else f'{restarts + 2} starts'}: out of reach"
-        )
+        raise unreachable_error(T_base_ee.t, self.tol_m, self.tol_rad, restarts)
 
     # -- motion --------------------------------------------------------------------------------
     def _execute(self, T_cmd: SE3, q_cmd: np.ndarray) -> SE3:
@@ -290,10 +327,9 @@ class PoseCommandArm:
         """Move the flange to ``T_base_ee``; return the measured executed pose. Raises
         :class:`UnreachablePose`, :class:`JointLimitError` or :class:`JointStepError` (state unchanged)."""
         q_cmd = self.solve(T_base_ee)
-        step = np.abs(q_cmd - self._q)
-        if np.any(step > self.max_joint_step):
-            i = int(np.argmax(step))
-            raise JointStepError(f"joint {i + 1} would move {np.degrees(step[i]):.1f} deg in one command (max {np.degrees(self.max_joint_step):.1f})")
+        e = step_error(q_cmd - self._q, self.max_joint_step)
+        if e is not None:
+            raise e
         return self._execute(T_base_ee, q_cmd)
 
     def move_to_pose(self, T_base_ee: SE3, restarts: int = 20, continuous: bool = False) -> SE3:

@@ -1,4 +1,4 @@
-"""The Yaskawa Motoman UP6 as a standard-DH ``roboticstoolbox`` model, the default hand-eye
+"""The Yaskawa Motoman UP6 as a standard-DH model (:class:`~.kinematics.DHChain`), the default hand-eye
 transform and the default setup of the paper's experiment (board pose in the robot base frame,
 nominal desired joints).
 
@@ -30,10 +30,11 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import roboticstoolbox as rtb
 from spatialmath import SE3
 
 from .arm import PoseCommandArm
+from .batch_arm import CompiledArm, solve_poses
+from .kinematics import DHChain
 
 __all__ = [
     "UP6_DH",
@@ -66,17 +67,16 @@ UP6_REPEATABILITY_MM = 0.08  # published pose repeatability, +/- mm
 UP6_REACH_MM = 1373.0  # published horizontal reach of the P-point (wrist centre)
 
 
-def up6(d4: float = UP6_DH[3][0], qlim_deg=UP6_QLIM_DEG) -> rtb.DHRobot:
-    """The UP6 model (SI units, joint limits in rad). ``d4`` and ``qlim_deg`` (2, 6) are
+def up6(d4: float = UP6_DH[3][0], qlim_deg=UP6_QLIM_DEG) -> DHChain:
+    """The UP6 model (SI units, joint limits in rad) as a :class:`~.kinematics.DHChain`
+    (``.to_rtb()``: the same model in roboticstoolbox). ``d4`` and ``qlim_deg`` (2, 6) are
     parameters so the uncertain values can be varied (e.g. ``d4=0.640``)."""
     qlim = np.radians(np.asarray(qlim_deg, dtype=float))
     if qlim.shape != (2, 6) or np.any(qlim[0] >= qlim[1]):
         raise ValueError("qlim_deg must be (2, 6) with lower < upper")
-    links = []
-    for i, (d, a, alpha, offset) in enumerate(UP6_DH):
-        d = d4 if i == 3 else d
-        links.append(rtb.RevoluteDH(d=d, a=a, alpha=alpha, offset=offset, qlim=qlim[:, i]))
-    return rtb.DHRobot(links, name="Motoman UP6", manufacturer="Yaskawa")
+    dh = np.array(UP6_DH, dtype=float)
+    dh[3, 0] = d4
+    return DHChain(dh, qlim, name="Motoman UP6", manufacturer="Yaskawa")
 
 
 # Default hand-eye T_ec: camera pose in the flange frame. Optical axis along the tool z axis,
@@ -103,7 +103,7 @@ class PaperSetup(NamedTuple):
     nominal configuration, camera :attr:`T_target_camera_desired` (480 mm in front of the
     board centre), from which point-to-point solves (:meth:`reach`) are seeded."""
 
-    robot: rtb.DHRobot
+    robot: DHChain
     T_ec: SE3
     T_base_target: SE3
     q_desired: np.ndarray
@@ -121,26 +121,40 @@ class PaperSetup(NamedTuple):
         return self.T_base_target.inv() * T_base_ee * self.T_ec
 
     def arm(self, q=None, **kwargs) -> PoseCommandArm:
-        """A :class:`PoseCommandArm` at ``q`` (default ``q_desired``); ``kwargs`` go to it."""
+        """The reference :class:`PoseCommandArm` (roboticstoolbox's LM) at ``q`` (default
+        ``q_desired``); ``kwargs`` go to it."""
         return PoseCommandArm(self.robot, self.q_desired if q is None else q, **kwargs)
+
+    def compiled_arm(self, q=None, **kwargs) -> CompiledArm:
+        """The same arm on the closed-form IK (:class:`~.batch_arm.CompiledArm`), as the loop's
+        mover uses it."""
+        return CompiledArm(self.robot, self.q_desired if q is None else q, **kwargs)
 
     def reach(self, T_tc: SE3, seed=None, restarts: int = 20) -> np.ndarray:
         """The joints, inside the limits, that put the camera at ``T_tc`` (target frame) and are
         nearest ``seed`` (default ``q_desired``): point-to-point, as :meth:`PoseCommandArm.move_to_pose`
-        solves. Raises :class:`~.arm.UnreachablePose` or :class:`~.arm.JointLimitError`."""
-        return self.arm().solve(self.ee_pose_for_camera(T_tc), seed=seed, restarts=restarts)
+        solves (closed form: :func:`~.batch_arm.solve_poses`). Raises
+        :class:`~.arm.UnreachablePose` or :class:`~.arm.JointLimitError`."""
+        seed = self.q_desired if seed is None else np.asarray(seed, dtype=float)
+        q, err = solve_poses(self.robot, self.ee_pose_for_camera(T_tc).A[None], seed[None], restarts=restarts)
+        if err[0] is not None:
+            raise err[0]
+        return q[0]
 
 
-def paper_setup(robot: rtb.DHRobot | None = None, T_ec: SE3 | None = None, T_base_target: SE3 | None = None) -> PaperSetup:
+def paper_setup(robot: DHChain | None = None, T_ec: SE3 | None = None, T_base_target: SE3 | None = None) -> PaperSetup:
     """The default setup: UP6, :data:`DEFAULT_T_EC`, :data:`DEFAULT_T_BASE_TARGET` (or the given
     ones), and the joints that put the camera at ``SE3.Trans(0, 0, -0.48)`` in the target frame,
     nearest a fixed comfortable seed (deterministic; about (35, 49, -37, 127, 86, -90) deg for
     the default placement). Raises :class:`~.arm.PoseCommandError` if a given placement puts
     that pose out of reach."""
     robot = robot if robot is not None else up6()
+    if not isinstance(robot, DHChain):
+        raise TypeError("paper_setup: robot must be a DHChain (robot.up6())")
     T_ec = T_ec if T_ec is not None else DEFAULT_T_EC
     T_bt = T_base_target if T_base_target is not None else DEFAULT_T_BASE_TARGET
-    arm = PoseCommandArm(robot, np.radians(_Q_SEED_DEG))
     T_be = T_bt * SE3.Trans(0.0, 0.0, -PAPER_DESIRED_DISTANCE) * T_ec.inv()
-    q_desired = arm.solve(T_be, restarts=20)
-    return PaperSetup(robot, T_ec, T_bt, q_desired)
+    q, err = solve_poses(robot, T_be.A[None], np.radians(_Q_SEED_DEG)[None], restarts=20)
+    if err[0] is not None:
+        raise err[0]
+    return PaperSetup(robot, T_ec, T_bt, q[0])

@@ -14,7 +14,7 @@ from functools import lru_cache
 import numpy as np
 from spatialmath import SE3
 
-from ..robot import PaperSetup, PoseCommandArm, PoseCommandError, PoseNoise, execute_camera_step, paper_setup
+from ..robot import CompiledArm, PaperSetup, PoseCommandArm, PoseCommandError, PoseNoise, execute_camera_step, paper_setup
 from .movers import MotionRefused
 
 __all__ = ["ArmMover", "RETRIES", "arm_setup"]
@@ -64,6 +64,8 @@ class ArmMover:
     it uses that belief to convert camera steps to flange commands (eq. 36) and to compute the
     executed camera motion from the measured flange poses (what the depth estimator gets),
     while the true camera moves with the true ``T_ec``. ``noise``: pose repeatability.
+    ``compiled``: the arm on the closed-form IK (:class:`~sensiservo.robot.CompiledArm`, the
+    default); False: the reference :class:`~sensiservo.robot.PoseCommandArm` (roboticstoolbox).
     """
 
     def __init__(
@@ -75,6 +77,7 @@ class ArmMover:
         max_joint_step_deg: float = 30.0,
         T_desired: SE3 | None = None,
         retries: int = RETRIES,
+        compiled: bool = True,
     ):
         self.setup = setup or arm_setup()
         self.noise = noise
@@ -83,10 +86,11 @@ class ArmMover:
         self.max_joint_step_deg = max_joint_step_deg
         self.T_desired = T_desired
         self.retries = int(retries)
-        self.arm: PoseCommandArm | None = None
+        self.compiled = bool(compiled)
+        self.arm: PoseCommandArm | CompiledArm | None = None
 
     @classmethod
-    def for_scenario(cls, sc, rng: np.random.Generator | None = None) -> "ArmMover":
+    def for_scenario(cls, sc, rng: np.random.Generator | None = None, compiled: bool = True) -> "ArmMover":
         """The mover of a :class:`~sensiservo.sim.scenario.Scenario`: its ``[robot]`` section
         (placement, hand-eye, pose noise, joint step), its hand-eye error and desired pose."""
         r = sc.robot
@@ -97,6 +101,7 @@ class ArmMover:
             hand_eye_error=sc.hand_eye_error(),
             max_joint_step_deg=r.max_joint_step_deg,
             T_desired=sc.desired_pose(),
+            compiled=compiled,
         )
 
     def start(self, T_tc: SE3) -> SE3:
@@ -110,7 +115,8 @@ class ArmMover:
                 q0 = self.setup.reach(self.T_desired)
             except PoseCommandError as e:
                 raise MotionRefused(f"desired pose: {e}") from None
-        self.arm = self.setup.arm(q0, noise=self.noise, rng=self.rng, max_joint_step_deg=self.max_joint_step_deg)
+        make = self.setup.compiled_arm if self.compiled else self.setup.arm
+        self.arm = make(q0, noise=self.noise, rng=self.rng, max_joint_step_deg=self.max_joint_step_deg)
         try:
             # continuous with the desired configuration: the servo's way back stays in the joint ranges
             self.arm.move_to_pose(self.setup.ee_pose_for_camera(T_tc), continuous=True)

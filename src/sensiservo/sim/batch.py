@@ -32,6 +32,7 @@ from spatialmath import SE3
 from ..control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, ServoLaw, TriangulationDepthEstimator, kernels
 from ..control.visibility import keep_in_view
 from ..features import FeatureSet
+from ..robot.kinematics import se3_exp
 from ..features.geometry import area_distances, directed_lines, line_angle_cs, polygon_line_directions, polygon_lines
 from ..vision import Camera
 from . import stops
@@ -39,49 +40,17 @@ from .gate import GATE, predict_points, rejected
 from .guard import Guard, depth_median, feature_error
 from .active import AUTO, resolve_active_step
 from .scene import RectangleTarget
+from .batch_movers import BatchIdealMover
 from .sensors import border_px
 
 __all__ = ["BATCH_METHODS", "BatchResult", "run_batch", "se3_exp", "se3_matrices"]
 
 BATCH_METHODS = ("proposed", "ibvs")
-_EPS20 = 20 * np.finfo(float).eps  # spatialmath's iszerovec tolerance
 
 
 def se3_matrices(poses) -> np.ndarray:
     """``(N, 4, 4)`` homogeneous matrices of a list of ``SE3`` (or one multi-valued ``SE3``)."""
     return np.stack([np.asarray(T.A, dtype=float) for T in poses])
-
-
-def se3_exp(tw: np.ndarray) -> np.ndarray:
-    """``SE3.Exp`` of ``(N, 6)`` twists ``[v, w]``, as ``(N, 4, 4)``.
-
-    spatialmath's ``trexp`` (Rodrigues for R, ``V = I th + (1 - cos th) K + (th - sin th) K^2``
-    on the unit twist for t) computed for all rows at once: spatialmath has no batched exponential,
-    and one ``SE3.Exp`` per scene (~30 us) would cost more than the whole batched step.
-    ``tests/test_batch.py`` checks it against ``SE3.Exp`` row by row.
-    """
-    tw = np.asarray(tw, dtype=float)
-    v, w = tw[:, :3], tw[:, 3:]
-    nw = np.sqrt(np.einsum("ij,ij->i", w, w))
-    nv = np.sqrt(np.einsum("ij,ij->i", v, v))
-    rot = nw >= _EPS20
-    th = np.where(rot, nw, nv)
-    zero = ~rot & (nv < _EPS20)
-    th_safe = np.where(zero, 1.0, th)
-    u = tw / th_safe[:, None]  # the unit twist
-    K = np.zeros((len(tw), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -u[:, 5], u[:, 4], -u[:, 3]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = u[:, 5], -u[:, 4], u[:, 3]
-    K2 = K @ K
-    s, c = np.sin(th_safe), np.cos(th_safe)
-    eye = np.eye(3)
-    R = np.where(rot[:, None, None], eye + s[:, None, None] * K + (1.0 - c)[:, None, None] * K2, eye)
-    V = eye * th_safe[:, None, None] + (1.0 - c)[:, None, None] * K + (th_safe - s)[:, None, None] * K2
-    t = np.einsum("nij,nj->ni", V, u[:, :3])
-    T = np.zeros((len(tw), 4, 4))
-    T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
-    T[zero] = np.eye(4)
-    return T
 
 
 @dataclass
@@ -95,7 +64,12 @@ class BatchResult:
     min_border_px: np.ndarray  # (N,)
     monitor_steps: np.ndarray  # (N,) steps on which the monitor reduced the rotation gain
     moved: np.ndarray  # (N,) bool: at least one motion executed (the active step)
+    started: np.ndarray | None = None  # (N,) bool: the mover put the camera at its initial pose (None: all)
     twists: list[np.ndarray] = field(default_factory=list)  # per scene, (steps, 6), if recorded
+
+    def __post_init__(self) -> None:
+        if self.started is None:
+            self.started = np.ones(len(self.converged), bool)
 
     @property
     def features_lost(self) -> np.ndarray:
@@ -236,6 +210,7 @@ def run_batch(
     gate: float | None = GATE,
     guard: Guard | None = Guard(),
     record: bool = False,
+    mover=None,
 ) -> BatchResult:
     """Run ``law`` from each initial pose in ``T_initial`` (list of SE3 or ``(N, 4, 4)``) toward
     ``T_desired``, as ``run_loop(law, target, T_desired, T_initial[i], ExactSensor(camera,
@@ -246,7 +221,9 @@ def run_batch(
     they use the scene's first draws, as in ``sensiservo run``). ``estimator``: a fresh
     :class:`TriangulationDepthEstimator` whose settings are used (default settings if None).
     ``gate`` and ``guard``: as in ``run_loop``. ``record``: keep every scene's twists
-    (``BatchResult.twists``).
+    (``BatchResult.twists``). ``mover``: a batched mover of :mod:`.batch_movers` for the N
+    scenes (default: :class:`~.batch_movers.BatchIdealMover` of ``hand_eye_error``;
+    :class:`~.batch_movers.BatchArmMover`: the UP6, as ``ArmMover``).
     """
     kind = _law_inputs(law)
     law.reset()
@@ -263,11 +240,10 @@ def run_batch(
         raise ValueError("run_batch: estimator must be a fresh TriangulationDepthEstimator")
     if not (np.isfinite(depth_scale) and depth_scale > 0):
         raise ValueError("run_batch: depth_scale must be finite and > 0")
-    rngs = [np.random.default_rng(s) for s in seeds] if noise_px > 0 else None  # ~50 us each: only when drawn
+    mover = mover if mover is not None else BatchIdealMover(he)
+    # one generator per scene, shared by its sensor and its arm as run_method shares one (~50 us each: only when drawn)
+    rngs = [np.random.default_rng(s) for s in seeds] if noise_px > 0 or mover.needs_rng else None
     sensor = _BatchSensor(target, camera, noise_px, rngs, believed)
-    E = np.stack([np.eye(4) if e is None else np.asarray(e.A, float) for e in he])
-    Einv = np.stack([np.eye(4) if e is None else np.asarray(e.inv().A, float) for e in he])
-    has_E = np.array([e is not None for e in he])
 
     out = BatchResult(
         converged=np.zeros(N, bool), steps=np.zeros(N, int), reason=[stops.MAX_STEPS] * N, poses=T.copy(),
@@ -275,14 +251,22 @@ def run_batch(
         twists=[[] for _ in range(N)] if record else [],
     )
     all_idx = np.arange(N)
-    d_ref = np.maximum(np.sqrt((T[:, :3, 3] ** 2).sum(-1)), np.linalg.norm(T_desired.t))
-    watch = None if guard is None else guard.watch(d_ref)
     # desired features: each scene's sensor at the desired pose (its noise stream's first draws)
     Pd, Ld, _, rd = sensor.observe(np.repeat(np.asarray(T_desired.A, float)[None], N, 0), all_idx)
     alive = np.ones(N, bool)
     for i, r in enumerate(rd):
         if r is not None:
             out.reason[i], alive[i] = stops.at_desired_pose(r), False
+    idx = all_idx[alive]
+    if len(idx):  # the mover puts each camera at its initial pose (the arm: as near as it can)
+        T[idx], refused = mover.start(idx, T[idx], rngs)
+        for i, r in enumerate(refused):
+            if r is not None:
+                out.reason[idx[i]], alive[idx[i]] = stops.reason(stops.MOTION_REFUSED, r), False
+                out.started[idx[i]] = False
+    out.poses = T
+    d_ref = np.maximum(np.sqrt((T[:, :3, 3] ** 2).sum(-1)), np.linalg.norm(T_desired.t))
+    watch = None if guard is None else guard.watch(d_ref)
     areas = target.areas
     # each scene's desired view in the oriented form the law uses, computed once for the run
     Dd = polygon_line_directions(Pd, Ld)  # lines run corner j -> j+1
@@ -335,16 +319,23 @@ def run_batch(
                 go = np.array([r is None for r in stop], bool)
                 for i in np.flatnonzero(~go):
                     out.reason[idx[i]] = stop[i]
-                idx, P, L, step = idx[go], P[go], L[go], step[go]
+                idx, P, L, step, twist = idx[go], P[go], L[go], step[go], twist[go]
             out.steps[idx] += 1
         else:
             step = np.repeat(np.eye(4)[None], len(idx), 0)
             step[:, :3, 3] = active  # the first motion: idx is still every scene seen at the start
+            twist = np.concatenate([active, np.zeros_like(active)], axis=1)
         if len(idx) == 0:
             break
-        # the ideal mover: the camera really moves by E step E^-1; the reported motion is step
-        actual = np.where(has_E[idx][:, None, None], E[idx] @ step @ Einv[idx], step)
-        T[idx] = T[idx] @ actual
+        # the mover: the new true poses and the motion it reports (what the estimator and the gate get)
+        T_new, step, refused = mover.move(idx, T[idx], step, twist)
+        go = np.array([r is None for r in refused], bool)
+        for i in np.flatnonzero(~go):
+            out.reason[idx[i]] = stops.reason(stops.MOTION_REFUSED, refused[i])
+        T[idx[go]] = T_new[go]
+        idx, P, L, step = idx[go], P[go], L[go], step[go]
+        if len(idx) == 0:
+            break
         out.moved[idx] = True
         # the prediction gate, with the estimator's own (unscaled) depths
         predicted, usable = predict_points(P, st.zp[idx], step[:, :3, :3], step[:, :3, 3])

@@ -100,7 +100,8 @@ class MethodRun:
 
 
 def run_method(
-    method: str, sc: Scenario, features_only: bool = True, seed: int | None = None, on_step=None, arm: bool = True, keep_images: bool = False
+    method: str, sc: Scenario, features_only: bool = True, seed: int | None = None, on_step=None, arm: bool = True, keep_images: bool = False,
+    compiled_arm: bool = True,
 ) -> MethodRun:
     """One method on the scenario. The noise generator is seeded with ``seed`` (default the
     scenario's), the same for every method, so all see the same noise sequence. ``arm``: move
@@ -108,7 +109,9 @@ def run_method(
     ``keep_images`` (image mode): keep the rendered frames in ``MethodRun.images`` (the report's
     camera views; 2 MB a frame at the default camera). A scenario with ``[world] kind = "mujoco"``
     runs in MuJoCo (:mod:`sensiservo.sim.mujoco`: its sensor and its arm; ``arm`` is ignored); in
-    its velocity mode a step is a frame and the budget ``max_steps`` seconds (``max_steps x rate_hz`` frames)."""
+    its velocity mode a step is a frame and the budget ``max_steps`` seconds (``max_steps x rate_hz`` frames).
+    ``compiled_arm``: the arm on the closed-form IK (default); False: the reference arm on
+    roboticstoolbox's LM (:class:`~sensiservo.robot.PoseCommandArm`, the tests' oracle)."""
     seed = sc.seed if seed is None else seed
     rng = np.random.default_rng(seed)
     target, cam, believed = sc.rectangle(), sc.true_camera(), sc.believed_camera()
@@ -127,9 +130,9 @@ def run_method(
     if sc.world.kind == "mujoco":
         pass
     elif arm:
-        from .arm_mover import ArmMover  # roboticstoolbox (~2 s to import): only with the arm
+        from .arm_mover import ArmMover  # the arm's setup solves IK: only with the arm
 
-        mover = ArmMover.for_scenario(sc, rng)
+        mover = ArmMover.for_scenario(sc, rng, compiled=compiled_arm)
         T_ec, T_bt = mover.setup.T_ec, mover.setup.T_base_target
     else:
         mover, T_ec, T_bt = IdealMover(sc.hand_eye_error()), SE3(), None

@@ -113,14 +113,22 @@ class RunSummary:
         )
 
     @classmethod
-    def from_batch(cls, result, i: int, T_desired: SE3) -> "RunSummary":
-        """From scene ``i`` of a :class:`~sensiservo.sim.batch.BatchResult` (camera errors: the
-        batched engine has no arm)."""
+    def from_batch(cls, result, i: int, T_desired: SE3, T_ec: SE3 | None = None) -> "RunSummary":
+        """From scene ``i`` of a :class:`~sensiservo.sim.batch.BatchResult`, as :meth:`from_loop`
+        (``T_ec``: the arm's camera in the end-effector frame; a scene the mover refused to
+        start has a NaN error)."""
+        if result.started[i]:
+            T_d, T = T_desired, SE3(result.poses[i], check=False)
+            if T_ec is not None:
+                T_d, T = T_d * T_ec.inv(), T * T_ec.inv()
+            error = _error(T_d, T)
+        else:
+            error = (math.nan,) * len(POSE_ERROR_KEYS)
         return cls(
             converged=bool(result.converged[i]),
             steps=paper_steps(result.steps[i], bool(result.moved[i])),
             stop_reason=result.reason[i],
-            final_error=_error(T_desired, SE3(result.poses[i], check=False)),
+            final_error=error,
             min_border_px=float(result.min_border_px[i]),
             features_lost=bool(result.features_lost[i]),
             monitor_steps=int(result.monitor_steps[i]),

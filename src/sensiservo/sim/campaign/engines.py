@@ -8,6 +8,7 @@ from __future__ import annotations
 import time
 
 from ..batch import BATCH_METHODS, run_batch
+from ..batch_movers import BatchArmMover
 from ..experiment import make_law, run_method
 from ..summary import RunSummary
 from .config import CampaignConfig
@@ -41,9 +42,11 @@ def run_trial(cfg: CampaignConfig, t: Trial) -> list[dict]:
 
 def batchable(cfg: CampaignConfig, method: str) -> bool:
     """Whether ``method`` of ``cfg`` runs on :func:`~sensiservo.sim.batch.run_batch` (feature
-    level, ideal mover, triangulation depth, a law with a compiled kernel); others run trial by trial."""
+    level, either mover of the kinematic world, triangulation depth, a law with a compiled
+    kernel); others run trial by trial."""
 
-    return cfg.features_only and cfg.mover == "ideal" and cfg.scenario.servo.depth != "paper" and method in BATCH_METHODS
+    sc = cfg.scenario
+    return cfg.features_only and cfg.mover in ("ideal", "arm") and sc.world.kind != "mujoco" and sc.servo.depth != "paper" and method in BATCH_METHODS
 
 
 def run_trial_batch(cfg: CampaignConfig, unit: TrialBatch) -> list[dict]:
@@ -60,24 +63,28 @@ def run_trial_batch(cfg: CampaignConfig, unit: TrialBatch) -> list[dict]:
             continue
         t0 = time.perf_counter()
         sc0 = scs[live[0].index]
+        mover = None
         try:
+            he = [scs[t.index].hand_eye_error() for t in live]
+            mover = BatchArmMover.for_scenario(sc0, len(live), he) if cfg.mover == "arm" else None
             res = run_batch(
                 make_law(m, sc0), sc0.rectangle(), sc0.desired_pose(), [scs[t.index].initial_pose() for t in live],
                 camera=sc0.true_camera(), noise_px=live[0].noise_px, seeds=[t.seed for t in live],
-                believed=[scs[t.index].believed_camera() for t in live], hand_eye_error=[scs[t.index].hand_eye_error() for t in live],
-                depth_scale=sc0.servo.depth_scale, max_steps=sc0.servo.max_steps,
+                believed=[scs[t.index].believed_camera() for t in live], hand_eye_error=he,
+                depth_scale=sc0.servo.depth_scale, max_steps=sc0.servo.max_steps, mover=mover,
             )  # fmt: skip
             error = None
         except Exception as ex:
             res, error = None, error_text(ex)
         share = (time.perf_counter() - t0) / len(live)
         T_d = sc0.desired_pose()
+        T_ec = mover.setup.T_ec if mover is not None else None  # the arm's error is the end-effector's, as run_trial's
         for i, t in enumerate(live):
             if res is None:
                 row = base_row(t, m)
                 row.update(status="failed", error=error)
             else:
-                row = summary_row(t, m, RunSummary.from_batch(res, i, T_d))
+                row = summary_row(t, m, RunSummary.from_batch(res, i, T_d, T_ec))
             row["elapsed_s"] = share
             rows[(t.index, m)] = row
     out = []
