@@ -132,17 +132,19 @@ class PoseNoise:
         return self.sigma_mm > 0 or self.sigma_deg > 0
 
     def sample(self, rng: np.random.Generator) -> SE3:
-        t, w = self._draw(rng)
+        t, w = self.draw(rng)
         return SE3.Rt(SO3.Exp(w).R, t)
 
-    def sample_matrix(self, rng: np.random.Generator) -> np.ndarray:
-        """:meth:`sample` as a 4x4 array, from the same draws (the compiled arm's)."""
-        t, w = self._draw(rng)
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = so3_exp(w[None])[0], t
+    def sample_matrices(self, rngs) -> np.ndarray:
+        """:meth:`sample` of each generator as ``(k, 4, 4)`` arrays, from the same draws (the
+        compiled arm's)."""
+        tw = np.array([np.concatenate(self.draw(r)) for r in rngs]).reshape(-1, 6)
+        T = np.zeros((len(tw), 4, 4))
+        T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = so3_exp(tw[:, 3:]), tw[:, :3], 1.0
         return T
 
-    def _draw(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def draw(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """The translation (m) and rotation vector (rad) of one sample, in the draw order."""
         t = rng.normal(0.0, self.sigma_mm * 1e-3, 3)
         w = rng.normal(0.0, np.radians(self.sigma_deg), 3)
         return t, w

@@ -134,7 +134,9 @@ class BatchArm:
         """:meth:`PoseCommandArm.command_pose` for rows ``idx`` and flange poses ``T_cmd (k, 4, 4)``."""
         idx = np.asarray(idx)
         q_cmd, err = self._solve(T_cmd, self.q[idx])
-        for i in range(len(idx)):
+        with np.errstate(invalid="ignore"):  # unreachable rows are NaN (and refused already)
+            far = np.flatnonzero(np.max(np.abs(q_cmd - self.q[idx]), axis=1) > self.max_joint_step)
+        for i in far:
             if err[i] is None:
                 err[i] = step_error(q_cmd[i] - self.q[idx[i]], self.max_joint_step)
         return self._execute(idx, T_cmd, q_cmd, err)
@@ -148,7 +150,7 @@ class BatchArm:
     def _execute(self, idx, T_cmd, q_cmd, err) -> list[PoseCommandError | None]:
         rows = np.array([i for i in range(len(idx)) if err[i] is None], dtype=int)
         if self.noise.active and len(rows):  # the executed pose: the command times the arm's error
-            Tn = np.stack([T_cmd[i] @ self.noise.sample_matrix(self.rngs[idx[i]]) for i in rows])
+            Tn = T_cmd[rows] @ self.noise.sample_matrices([self.rngs[idx[i]] for i in rows])
             qn, en = self._solve(Tn, q_cmd[rows])
             for i, e in zip(rows, en):
                 err[i] = e

@@ -72,19 +72,30 @@ def se3_exp(tw: np.ndarray) -> np.ndarray:
 
 
 @jit
+def _dh_mul(T, th, d, a, alpha):
+    """``T <- T A`` in place for ``A = Rz(th) Tz(d) Tx(a) Rx(alpha)`` (``T`` 4x4 rigid; no
+    temporary matrix: a compiled allocation per joint was half the IK's time)."""
+    ct, st, ca, sa = math.cos(th), math.sin(th), math.cos(alpha), math.sin(alpha)
+    for i in range(3):
+        r0, r1, r2 = T[i, 0], T[i, 1], T[i, 2]
+        T[i, 3] += r0 * a * ct + r1 * a * st + r2 * d
+        T[i, 0] = r0 * ct + r1 * st
+        T[i, 1] = -r0 * st * ca + r1 * ct * ca + r2 * sa
+        T[i, 2] = r0 * st * sa - r1 * ct * sa + r2 * ca
+
+
+@jit
 def _fkine(dh, q, out):
     """Flange poses ``out (N, 4, 4)`` of joints ``q (N, n)`` for DH rows ``dh (n, 4)`` =
     ``(d, a, alpha, offset)``: the product of ``A_i`` in order, row by row."""
     n = dh.shape[0]
     for s in range(q.shape[0]):
-        T = np.eye(4)
+        T = out[s]
+        for i in range(4):
+            for j in range(4):
+                T[i, j] = 1.0 if i == j else 0.0
         for i in range(n):
-            th = q[s, i] + dh[i, 3]
-            ct, st = math.cos(th), math.sin(th)
-            ca, sa = math.cos(dh[i, 2]), math.sin(dh[i, 2])
-            A = np.array([[ct, -st * ca, st * sa, dh[i, 1] * ct], [st, ct * ca, -ct * sa, dh[i, 1] * st], [0.0, sa, ca, dh[i, 0]], [0.0, 0.0, 0.0, 1.0]])
-            T = T @ A
-        out[s] = T
+            _dh_mul(T, q[s, i] + dh[i, 3], dh[i, 0], dh[i, 1], dh[i, 2])
 
 
 @jit
@@ -121,6 +132,8 @@ def _up6_solutions(T, d1, a1, a2, a3, d4, d6, seed, sols):
     L3 = math.sqrt(a3 * a3 + d4 * d4)
     phi = math.atan2(d4, a3)
     rho = math.sqrt(px * px + py * py)
+    R = np.empty((4, 4))
+    W = np.empty((3, 3))
     nsol = 0
     for shoulder in range(2):
         q1 = math.atan2(py, px) if shoulder == 0 else math.atan2(py, px) + math.pi
@@ -136,15 +149,13 @@ def _up6_solutions(T, d1, a1, a2, a3, d4, d6, seed, sols):
             k1, k2 = a2 + L3 * math.cos(delta), L3 * math.sin(delta)
             q2 = math.atan2(u, v) - math.atan2(k2, k1)
             q3 = phi - delta
-            # R_03 of (q1, q2, q3): the first three DH frames
-            th = (q1, q2 - math.pi / 2, q3)
-            al = (-math.pi / 2, math.pi, math.pi / 2)
-            R = np.eye(3)
-            for i in range(3):
-                ct, st, ca, sa = math.cos(th[i]), math.sin(th[i]), math.cos(al[i]), math.sin(al[i])
-                A = np.array([[ct, -st * ca, st * sa], [st, ct * ca, -ct * sa], [0.0, sa, ca]])
-                R = R @ A
-            W = np.zeros((3, 3))  # R_36 = R_03^T R = Rz(q4) Ry(-q5) Rz(q6)
+            # R_03 of (q1, q2, q3): the first three DH frames (translations unused)
+            R[:, :] = 0.0
+            R[0, 0], R[1, 1], R[2, 2], R[3, 3] = 1.0, 1.0, 1.0, 1.0
+            _dh_mul(R, q1, 0.0, 0.0, -math.pi / 2)
+            _dh_mul(R, q2 - math.pi / 2, 0.0, 0.0, math.pi)
+            _dh_mul(R, q3, 0.0, 0.0, math.pi / 2)
+            # R_36 = R_03^T R = Rz(q4) Ry(-q5) Rz(q6)
             for i in range(3):
                 for j in range(3):
                     W[i, j] = R[0, i] * T[0, j] + R[1, i] * T[1, j] + R[2, i] * T[2, j]

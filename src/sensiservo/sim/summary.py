@@ -24,6 +24,7 @@ from dataclasses import dataclass, fields
 
 from spatialmath import SE3
 
+from . import stops
 from .scene import POSE_ERROR_KEYS, pose_error_mm_deg
 
 __all__ = ["RunSummary", "paper_steps"]
@@ -130,7 +131,7 @@ class RunSummary:
             stop_reason=result.reason[i],
             final_error=error,
             min_border_px=float(result.min_border_px[i]),
-            features_lost=bool(result.features_lost[i]),
+            features_lost=stops.kind_of(result.reason[i]) == stops.FEATURES_LOST,
             monitor_steps=int(result.monitor_steps[i]),
         )
 
