@@ -13,8 +13,12 @@ normalised so that ``rho >= 0`` and ``theta`` lies in ``(-pi, pi]``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
+
+from .._jit import jit
 
 __all__ = [
     "wrap_angle",
@@ -69,18 +73,33 @@ def line_through(p: ArrayLike, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
 
     Raises ``ValueError`` when the two points coincide.
     """
-    p = np.asarray(p, dtype=float)
-    q = np.asarray(q, dtype=float)
-    d = q - p
-    n = np.stack([d[..., 1], -d[..., 0]], axis=-1)
-    norm = np.linalg.norm(n, axis=-1)
-    if np.any(norm == 0) or not np.all(np.isfinite(norm)):
+    p, q = np.broadcast_arrays(np.asarray(p, dtype=float), np.asarray(q, dtype=float))
+    shape = p.shape[:-1]
+    out = np.empty((int(np.prod(shape)), 2))
+    # compiled: the sensor makes the four lines of every view (~50 us a view in NumPy)
+    if not _lines_through(np.ascontiguousarray(p.reshape(-1, 2)), np.ascontiguousarray(q.reshape(-1, 2)), out):
         raise ValueError("line_through: the two points must be distinct and finite")
-    n = n / norm[..., None]
-    rho = p[..., 0] * n[..., 0] + p[..., 1] * n[..., 1]
-    n = np.where((rho < 0)[..., None], -n, n)  # the normal pointing away from the origin: rho >= 0
-    theta = np.arctan2(n[..., 1], n[..., 0])
-    return np.abs(rho), np.where(theta == -np.pi, np.pi, theta)  # (-pi, pi]: arctan2(-0.0, -1) is -pi
+    out = out.reshape(shape + (2,))
+    return out[..., 0], out[..., 1]
+
+
+@jit
+def _lines_through(P, Q, out):
+    """:func:`line_through` pair by pair into ``out (K, 2)``; False if a pair is not two distinct
+    finite points."""
+    for k in range(P.shape[0]):
+        nx, ny = Q[k, 1] - P[k, 1], -(Q[k, 0] - P[k, 0])  # q - p turned by -90 deg
+        norm = math.hypot(nx, ny)
+        if norm == 0 or not math.isfinite(norm):
+            return False
+        nx, ny = nx / norm, ny / norm
+        rho = P[k, 0] * nx + P[k, 1] * ny
+        if rho < 0:  # the normal pointing away from the origin: rho >= 0
+            nx, ny = -nx, -ny
+        theta = math.atan2(ny, nx)
+        out[k, 0] = abs(rho)
+        out[k, 1] = math.pi if theta == -math.pi else theta  # (-pi, pi]: atan2(-0.0, -1) is -pi
+    return True
 
 
 def intersect(line1: ArrayLike, line2: ArrayLike) -> np.ndarray:
@@ -233,8 +252,11 @@ def polygon_lines(corners: ArrayLike) -> np.ndarray:
     ``corners (..., n, 2)`` gives ``(..., n, 2)``, so N polygons are done in one call.
     """
     c = np.asarray(corners, dtype=float)
-    rho, theta = line_through(c, np.roll(c, -1, axis=-2))
-    return np.stack([rho, theta], axis=-1)
+    nxt = np.roll(c, -1, axis=-2)
+    out = np.empty(c.shape)
+    if not _lines_through(np.ascontiguousarray(c.reshape(-1, 2)), np.ascontiguousarray(nxt.reshape(-1, 2)), out.reshape(-1, 2)):
+        raise ValueError("line_through: the two points must be distinct and finite")
+    return out
 
 
 def area_distances(points: np.ndarray, lines: np.ndarray, areas) -> tuple[np.ndarray, np.ndarray]:

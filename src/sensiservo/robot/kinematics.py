@@ -43,32 +43,46 @@ def se3_exp(tw: np.ndarray) -> np.ndarray:
     """``SE3.Exp`` of ``(N, 6)`` twists ``[v, w]``, as ``(N, 4, 4)``.
 
     spatialmath's ``trexp`` (Rodrigues for R, ``V = I th + (1 - cos th) K + (th - sin th) K^2``
-    on the unit twist for t) computed for all rows at once: spatialmath has no batched exponential,
-    and one ``SE3.Exp`` per scene (~30 us) would cost more than the whole batched step.
-    ``tests/test_batch.py`` checks it against ``SE3.Exp`` row by row.
+    on the unit twist for t), compiled, for all rows at once: spatialmath has no batched
+    exponential, and one ``SE3.Exp`` (~30 us) would cost more than a whole batched step or a
+    third of a single-scene step. ``tests/test_batch.py`` checks it against ``SE3.Exp`` row by row.
     """
-    tw = np.asarray(tw, dtype=float)
-    v, w = tw[:, :3], tw[:, 3:]
-    nw = np.sqrt(np.einsum("ij,ij->i", w, w))
-    nv = np.sqrt(np.einsum("ij,ij->i", v, v))
-    rot = nw >= _EPS20
-    th = np.where(rot, nw, nv)
-    zero = ~rot & (nv < _EPS20)
-    th_safe = np.where(zero, 1.0, th)
-    u = tw / th_safe[:, None]  # the unit twist
-    K = np.zeros((len(tw), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -u[:, 5], u[:, 4], -u[:, 3]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = u[:, 5], -u[:, 4], u[:, 3]
-    K2 = K @ K
-    s, c = np.sin(th_safe), np.cos(th_safe)
-    eye = np.eye(3)
-    R = np.where(rot[:, None, None], eye + s[:, None, None] * K + (1.0 - c)[:, None, None] * K2, eye)
-    V = eye * th_safe[:, None, None] + (1.0 - c)[:, None, None] * K + (th_safe - s)[:, None, None] * K2
-    t = np.einsum("nij,nj->ni", V, u[:, :3])
-    T = np.zeros((len(tw), 4, 4))
-    T[:, :3, :3], T[:, :3, 3], T[:, 3, 3] = R, t, 1.0
-    T[zero] = np.eye(4)
-    return T
+    tw = np.ascontiguousarray(tw, dtype=float)
+    if tw.ndim != 2 or tw.shape[1] != 6:
+        raise ValueError("se3_exp: twists must be (N, 6)")
+    out = np.empty((len(tw), 4, 4))
+    _se3_exp(tw, _EPS20, out)
+    return out
+
+
+@jit
+def _se3_exp(tw, eps, out):
+    """:func:`se3_exp` row by row: ``th = |w|`` (or ``|v|`` for a pure translation), the unit
+    twist ``u = tw / th``, ``R = I + sin(th) K + (1 - cos th) K^2``, ``t = V u_v``."""
+    for s in range(tw.shape[0]):
+        T = out[s]
+        nw = math.sqrt(tw[s, 3] ** 2 + tw[s, 4] ** 2 + tw[s, 5] ** 2)
+        nv = math.sqrt(tw[s, 0] ** 2 + tw[s, 1] ** 2 + tw[s, 2] ** 2)
+        for i in range(4):
+            for j in range(4):
+                T[i, j] = 1.0 if i == j else 0.0
+        rot = nw >= eps
+        if not rot and nv < eps:
+            continue
+        th = nw if rot else nv
+        vx, vy, vz = tw[s, 0] / th, tw[s, 1] / th, tw[s, 2] / th
+        wx, wy, wz = tw[s, 3] / th, tw[s, 4] / th, tw[s, 5] / th
+        K = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+        K2 = K @ K
+        sn, c = math.sin(th), math.cos(th)
+        for i in range(3):
+            t = 0.0
+            for j in range(3):
+                if rot:
+                    T[i, j] = (1.0 if i == j else 0.0) + sn * K[i, j] + (1.0 - c) * K2[i, j]
+                V = (th if i == j else 0.0) + (1.0 - c) * K[i, j] + (th - sn) * K2[i, j]
+                t += V * (vx if j == 0 else (vy if j == 1 else vz))
+            T[i, 3] = t
 
 
 @jit

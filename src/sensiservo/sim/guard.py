@@ -40,10 +40,12 @@ and ``run_batch`` (N scenes) run the same code.
 
 from __future__ import annotations
 
-import warnings
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .._jit import jit
 
 from .stops import DEPTH, DIVERGING, WORKSPACE, reason
 
@@ -59,10 +61,28 @@ def depth_median(*depths: np.ndarray) -> np.ndarray:
     """Median ``(...)`` of the finite depths over the last axis of the given arrays, together
     (NaN where none is finite: nothing estimated yet)."""
     z = np.concatenate([np.asarray(d, float) for d in depths], axis=-1)
-    z = np.where(np.isfinite(z), z, np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: NaN, as documented
-        return np.nanmedian(z, axis=-1)
+    shape = z.shape[:-1]
+    out = np.empty(int(np.prod(shape)))
+    _median_finite(np.ascontiguousarray(z.reshape(-1, z.shape[-1])), out)  # np.nanmedian: ~60 us a call
+    return out.reshape(shape)
+
+
+@jit
+def _median_finite(z, out):
+    """Each row's median of its finite values (NaN if none), as ``np.nanmedian`` after mapping
+    +-inf to NaN."""
+    buf = np.empty(z.shape[1])
+    for s in range(z.shape[0]):
+        k = 0
+        for j in range(z.shape[1]):
+            if math.isfinite(z[s, j]):
+                buf[k] = z[s, j]
+                k += 1
+        if k == 0:
+            out[s] = np.nan
+            continue
+        v = np.sort(buf[:k])
+        out[s] = v[k // 2] if k % 2 == 1 else 0.5 * (v[k // 2 - 1] + v[k // 2])
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from spatialmath import SE3
 
 from ..control import DepthEstimator, ServoInputError, ServoLaw, StepResult, TriangulationDepthEstimator
 from ..features import FeatureSet
+from ..robot.kinematics import se3_exp
 from ..vision import Camera
 from . import stops
 from .active import AUTO, PAPER_ACTIVE_STEP_MM, resolve_active_step
@@ -164,7 +165,7 @@ def run_loop(
             if res.converged:
                 out.converged, out.reason = True, stops.CONVERGED
                 return out
-            step = SE3.Exp(res.twist)
+            step = SE3(se3_exp(res.twist[None])[0], check=False)  # SE3.Exp, compiled (~30 us less a step)
             if watch is not None:
                 z = own.estimate
                 zmed = np.full(1, np.nan) if z is None else depth_median(z.points, z.lines_z0)[None]

@@ -21,6 +21,7 @@ True
 from __future__ import annotations
 
 import tomllib
+from functools import cached_property
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -178,14 +179,18 @@ class Camera:
 
         return save_camera(self, path, format)
 
-    @property
+    @cached_property
     def K(self) -> np.ndarray:
-        """The 3x3 camera matrix."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+        """The 3x3 camera matrix (read-only: built once, every projection uses it)."""
+        K = np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+        K.flags.writeable = False
+        return K
 
-    @property
+    @cached_property
     def dist_coeffs(self) -> np.ndarray:
-        return np.asarray(self.distortion, dtype=float)
+        d = np.asarray(self.distortion, dtype=float)
+        d.flags.writeable = False
+        return d
 
     def normalize(self, uv: ArrayLike) -> np.ndarray:
         """Pixel ``(N, 2)`` -> undistorted normalized ``(N, 2)`` (OpenCV ``undistortPoints``)."""
