@@ -181,3 +181,23 @@ def test_batched_arm_rows_equal_the_reference_with_refusals():
     for name, env in ENVELOPES.items():
         kinds |= _compare_rows(60, env, 4.0, seed=5)
     assert "motion_refused" in kinds and "converged" in kinds
+
+
+def test_refused_proposed_steps_fall_back_to_ibvs():
+    """Issue 23: two held-out wide-envelope trials (seed 7) where the proposed law, carried far
+    with little rotation, drives the UP6's wrist pitch B past 135 deg and every retry is
+    refused. With the fallback (the default preset) the loop executes IBVS's step instead and
+    the run converges, in both engines alike; the paper preset (no fallback) stops there."""
+    env = ENVELOPES["wide"]
+    cfg = CampaignConfig(trials=2000, seed=7, methods=("proposed",), mover="arm", envelope=env)
+    trials = [make_trial(cfg, i) for i in (9, 1028)]
+    rows = run_trial_batch(cfg, TrialBatch(tuple(trials)))
+    for t, got in zip(trials, rows):
+        sc = trial_scenario(cfg, t)
+        run = run_method("proposed", sc, features_only=True, seed=t.seed, arm=True, compiled_arm=False)
+        assert run.result.converged and got["converged"] and got["steps"] == RunSummary.from_loop(run.result, run.T_desired, run.T_ec).steps
+        notes = [n for r in run.result.results for n in r.diagnostics.notes if "fallback" in n]
+        assert notes and "joint limits" in notes[0]
+        paper = sc.model_copy(update={"servo": sc.servo.model_copy(update={"preset": "paper"})})
+        stop = run_method("proposed", paper, features_only=True, seed=t.seed, arm=True).result
+        assert not stop.converged and stop.reason.startswith("motion_refused")

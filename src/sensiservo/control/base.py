@@ -289,6 +289,13 @@ class ServoLaw(ABC):
             diag.notes.append(limit_note(scale))
         return StepResult(twist=twist, diagnostics=diag, converged=False)
 
+    def fallback_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult | None:
+        """The step the loop executes instead when the mover refuses this law's step (the arm's
+        joint limits or joint-step check, a world's reach), or None: the run stops with the
+        refusal. None for every law but the proposed one (:class:`PartiallyDecoupledIBVS`'s
+        ``refusal_fallback``)."""
+        return None
+
     def reference_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:
         """The NumPy step: validate, :meth:`_command`, convergence, limits."""
         self.validate(current, desired, depth)

@@ -233,6 +233,14 @@ class PartiallyDecoupledIBVS(ServoLaw):
         blended toward classical IBVS's until it does not (:mod:`~sensiservo.control.visibility`).
         None (the constructor's default, and the paper's law): no check. ``sim.experiment.make_law``
         gives the ``"default"`` preset the scenario's believed camera and the loop's gate.
+    refusal_fallback
+        When the mover refuses a step (the arm's joint limits or joint-step check), the loop
+        executes classical IBVS's step from the same features instead (:meth:`fallback_step`),
+        once; the run stops only if that is refused too. Why: far from the target the monitor
+        and the step limits leave this law little rotation (a 200 mm approach step with under
+        1 deg of turn), and a tilted camera carried straight in drives the UP6's wrist pitch B
+        past its 135 deg limit, where IBVS, turning while it approaches, stays inside
+        (docs/control.md). On by default; off in the ``"paper"`` preset.
 
     ``PartiallyDecoupledIBVS.preset("paper")`` is the law as printed in its choices
     (undirected line angles, no de-rotation, per-axis limits) with the errata corrected;
@@ -254,8 +262,10 @@ class PartiallyDecoupledIBVS(ServoLaw):
         line_angles: str = "directed",
         derotate: bool = True,
         field_of_view: FieldOfView | None = None,
+        refusal_fallback: bool = True,
     ):
         super().__init__(gain_rotation, gain_translation, thresholds, limits)
+        self.refusal_fallback = bool(refusal_fallback)
         if field_of_view is not None and not isinstance(field_of_view, FieldOfView):
             raise ValueError(f"field_of_view must be a FieldOfView or None, got {type(field_of_view).__name__}")
         self.field_of_view = field_of_view
@@ -278,7 +288,7 @@ class PartiallyDecoupledIBVS(ServoLaw):
         with its printed errors corrected. Keyword arguments override either."""
         if name == "paper":
             lim = kw.pop("limits", StepLimits(rule="per_axis"))
-            return cls(**{"line_angles": "undirected", "derotate": False, "limits": lim, "field_of_view": None, **kw})
+            return cls(**{"line_angles": "undirected", "derotate": False, "limits": lim, "field_of_view": None, "refusal_fallback": False, **kw})
         if name == "default":
             return cls(**kw)
         raise ValueError(f"unknown preset {name!r}; choose from {PRESETS}")
@@ -291,6 +301,17 @@ class PartiallyDecoupledIBVS(ServoLaw):
         if cached is None or cached[0] != key:
             cached = self._ibvs = (key, ClassicalIBVS(self.gain_rotation, self.gain_translation, self.thresholds, self.limits))
         return cached[1]
+
+    def fallback_step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult | None:
+        """Classical IBVS's step (:meth:`ibvs`) when ``refusal_fallback`` is on and IBVS can step
+        from these features (None otherwise): what the loop executes when the mover refuses
+        this law's step."""
+        if not self.refusal_fallback:
+            return None
+        try:
+            return self.ibvs().step(current, desired, depth)
+        except ServoInputError:
+            return None
 
     def step(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None = None) -> StepResult:
         """One control step (:meth:`ServoLaw.step`), then the field-of-view rule if it is on."""

@@ -330,6 +330,8 @@ def run_batch(
         # the mover: the new true poses and the motion it reports (what the estimator and the gate get)
         T_new, step, refused = mover.move(idx, T[idx], step, twist)
         go = np.array([r is None for r in refused], bool)
+        if k >= n_motions:  # a refused servo step: the law's fallback step, once (run_loop's rule)
+            _fallback(law, mover, idx, np.flatnonzero(~go), T, P, L, desired, st.zp[idx] * depth_scale, st.z0[idx] * depth_scale, areas, T_new, step, go)
         for i in np.flatnonzero(~go):
             out.reason[idx[i]] = stops.reason(stops.MOTION_REFUSED, refused[i])
         T[idx[go]] = T_new[go]
@@ -356,31 +358,56 @@ def run_batch(
     return out
 
 
+def _ibvs_twists(ibvs, P, Pd, Zp, Zl, L, Ld, D, Dd, areas):
+    """Classical IBVS's twists ``(k, 6)`` and convergence flags ``(k,)`` for ``k`` scenes, as
+    ``ibvs.step`` gives them one by one: the compiled kernel, the reference step where the
+    kernel hands over, NaN where IBVS refuses the input."""
+    res = np.empty((len(P), kernels.IBVS.size))
+    kernels.ibvs_step_batch(P, Pd, Zp, *ibvs._params(), res)
+    r = kernels.IBVS.view(res)
+    tw, conv = r.twist.copy(), r.converged != 0
+    for i in np.flatnonzero(r.status != kernels.STATUS_OK):
+        cur = FeatureSet(points=P[i], lines=L[i], areas=areas, directions=D[i])
+        des = FeatureSet(points=Pd[i], lines=Ld[i], areas=areas, directions=Dd[i])
+        try:
+            ref = ibvs.reference_step(cur, des, DepthEstimate(Zp[i], Zl[i]))
+            tw[i], conv[i] = ref.twist, ref.converged
+        except ServoInputError:
+            tw[i] = np.nan
+    return tw, conv
+
+
 def _keep_in_view(law, fov, P, Pd, Zp, Zl, twist, idx, areas, D, Dd, L, Ld):
     """The proposed law's field-of-view rule (``control.visibility``) for scenes ``idx``, each
     with its own believed camera (``fov = (FieldOfViews, group per scene)``), as
-    ``PartiallyDecoupledIBVS.step`` applies it: the IBVS twists (of the scenes that need them)
-    from the compiled kernel, the reference step where the kernel hands over, none (NaN: the
-    law's own twist) where IBVS refuses."""
+    ``PartiallyDecoupledIBVS.step`` applies it: the IBVS twists of the scenes that need them
+    (:func:`_ibvs_twists`; NaN: the law's own twist)."""
     ibvs = law.ibvs()
 
     def ibvs_twists(rows):
-        res = np.empty((len(rows), kernels.IBVS.size))
-        kernels.ibvs_step_batch(P[rows], Pd[rows], Zp[rows], *ibvs._params(), res)
-        r = kernels.IBVS.view(res)
-        ti = r.twist.copy()
-        for q in np.flatnonzero(r.status != kernels.STATUS_OK):
-            i = rows[q]
-            cur = FeatureSet(points=P[i], lines=L[i], areas=areas, directions=D[i])
-            des = FeatureSet(points=Pd[i], lines=Ld[i], areas=areas, directions=Dd[i])
-            try:
-                ti[q] = ibvs.reference_step(cur, des, DepthEstimate(Zp[i], Zl[i])).twist
-            except ServoInputError:
-                ti[q] = np.nan
-        return ti
+        return _ibvs_twists(ibvs, P[rows], Pd[rows], Zp[rows], Zl[rows], L[rows], Ld[rows], D[rows], Dd[rows], areas)[0]
 
     fovs, group = fov
     return keep_in_view(fovs, group[idx], P, Zp, Pd, twist, ibvs_twists)[0]
+
+
+def _fallback(law, mover, idx, rows, T, P, L, desired, Zp, Zl, areas, T_new, step, go):
+    """``ServoLaw.fallback_step`` for the scenes ``idx[rows]`` whose step the mover refused, as
+    ``run_loop`` takes it: the proposed law's IBVS step (not when IBVS reads converged or
+    refuses the input), tried once; where the mover takes it, ``T_new``, ``step`` and ``go``
+    are updated in place."""
+    if not getattr(law, "refusal_fallback", False) or not len(rows):
+        return
+    Pd, Ld, Dd = (a[idx[rows]] for a in desired[:3])
+    Pr, Lr = P[rows], L[rows]
+    tw, conv = _ibvs_twists(law.ibvs(), Pr, Pd, Zp[rows], Zl[rows], Lr, Ld, polygon_line_directions(Pr, Lr), Dd, areas)
+    ok = np.all(np.isfinite(tw), axis=1) & ~conv
+    r2 = rows[ok]
+    if not len(r2):
+        return
+    T2, step2, refused = mover.move(idx[r2], T[idx[r2]], se3_exp(tw[ok]), tw[ok])
+    taken = np.array([r is None for r in refused], bool)
+    T_new[r2[taken]], step[r2[taken]], go[r2[taken]] = T2[taken], step2[taken], True
 
 
 def _servo(law, kind, prm, ar, areas, P, L, desired, Zp, Zl, Zlt, idx, out, fov=None):

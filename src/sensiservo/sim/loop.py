@@ -38,7 +38,12 @@ from .movers import IdealMover, MotionRefused, Mover
 from .scene import RectangleTarget, pose_error_mm_deg
 from .sensors import ExactSensor, Observation, Sensor
 
-__all__ = ["LoopResult", "run_loop", "run_feature_loop", "PAPER_ACTIVE_STEP_MM"]
+__all__ = ["LoopResult", "run_loop", "run_feature_loop", "refused_note", "PAPER_ACTIVE_STEP_MM"]
+
+
+def refused_note(reason) -> str:
+    """The step note of a step the mover refused and the law's fallback replaced."""
+    return f"the mover refused the step ({reason}); the law's fallback step (classical IBVS) was executed"
 
 
 
@@ -180,8 +185,18 @@ def run_loop(
         try:
             T, executed = mover.move(T, step)
         except MotionRefused as e:  # a world's refusal may name its own kind (reach, collision, physics)
-            out.reason = stops.reason(getattr(e, "kind", stops.MOTION_REFUSED), e)
-            return out
+            alt = law.fallback_step(f, desired, estimator.estimate) if k >= len(motions) else None
+            moved = None
+            if alt is not None and not alt.converged:  # the law's fallback step, once (ServoLaw.fallback_step)
+                try:
+                    moved = mover.move(T, SE3(se3_exp(alt.twist[None])[0], check=False))
+                except MotionRefused:
+                    pass
+            if moved is None:
+                out.reason = stops.reason(getattr(e, "kind", stops.MOTION_REFUSED), e)
+                return out
+            T, executed = moved
+            res.diagnostics.notes.append(refused_note(e))
         out.poses.append(T)
         if state is not None:
             out.mover_states.append(state())
