@@ -20,8 +20,9 @@ Laws: ``proposed`` (default preset: directed lines, de-rotation, the field-of-vi
 ``proposed-nofov`` (the same without the field-of-view rule), ``proposed-paper`` (the paper's
 preset), ``ibvs``, ``2.5d``, ``pbvs``. Each row: converged / n with the Wilson 95 % interval
 (the campaign statistics' function), runs that lost a corner, ``input_error`` stops, median
-steps of the converged runs (the active step not counted). ``--mover ideal`` runs the proposed
-law and IBVS on the batched engine (``sim.batch.run_batch``, the same rows as ``run_loop``).
+steps of the converged runs (the active step not counted). The proposed law and IBVS run on the
+batched engine with either mover (``sim.batch.run_batch``; the arm: ``sim.batch_movers.BatchArmMover``),
+the same rows as ``run_loop`` (tests/test_batch.py, tests/test_batch_arm.py).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from sensiservo.sim.campaign.stats import wilson_interval
 from sensiservo.sim import campaign as cp
 from sensiservo.sim import stops
 from sensiservo.sim.batch import run_batch
+from sensiservo.sim.batch_movers import BatchArmMover
 from sensiservo.sim.campaign.trials import make_trial
 from sensiservo.sim.envelope import Envelope
 from sensiservo.sim.experiment import make_estimator, make_law
@@ -45,6 +47,7 @@ from sensiservo.sim.scene import offset_pose
 from sensiservo.sim.sensors import ExactSensor
 
 VARIANTS = ("proposed", "proposed-nofov", "proposed-paper", "ibvs", "2.5d", "pbvs")
+BATCHED = ("proposed", "proposed-nofov", "proposed-paper", "ibvs")  # run on sim.batch.run_batch (the same rows as run_loop)
 WIDE = Envelope(lateral_mm=250.0, back_mm=(0.0, 800.0), rotation_deg=40.0, margin_px=20.0)
 NORMAL = Envelope()
 
@@ -103,11 +106,13 @@ def run_one(variant: str, sc: Scenario, seed: int, arm: bool):
 def run_set(trials, thresholds: str, variant: str, arm: bool):
     base = base_scenario(thresholds)
     scs = [base.model_copy(update={"initial": InitialCfg(offset_mm_deg=o), "seed": s}) for o, s in trials]
-    if not arm and variant in ("proposed", "proposed-nofov", "ibvs"):
+    if variant in BATCHED:
         sc0 = scs[0]
+        mover = BatchArmMover.for_scenario(sc0, len(scs), [sc.hand_eye_error() for sc in scs]) if arm else None
         b = run_batch(
             variant_law(variant, sc0), sc0.rectangle(), sc0.desired_pose(), [sc.initial_pose() for sc in scs], camera=sc0.true_camera(),
             noise_px=sc0.camera.pixel_noise_px, seeds=[s for _, s in trials], believed=[sc.believed_camera() for sc in scs], max_steps=sc0.servo.max_steps,
+            hand_eye_error=[sc.hand_eye_error() for sc in scs], mover=mover,
         )  # fmt: skip
         return [(bool(b.converged[i]), int(b.steps[i]), b.reason[i]) for i in range(len(scs))]
     return [run_one(variant, sc, s, arm) for sc, (_, s) in zip(scs, trials)]

@@ -39,3 +39,22 @@ from . import run_cmd, vision_cmd, campaign_cmd, bench_cmd  # noqa: E402,F401,I0
 def version() -> None:
     """Print the version."""
     print(__version__)
+
+
+def main() -> None:
+    """The console script (and ``python -m sensiservo.cli``): :data:`app`, after one choice that
+    must precede every import of the kernels.
+
+    ``sensiservo run --features-only`` (the kinematic world) runs its kernels interpreted
+    (``SENSISERVO_NO_JIT=1``; the laws take their NumPy path): numba's start-up, when the first
+    compiled function is loaded from its cache, is 0.6-0.9 s a process, more than a single
+    feature-level run costs interpreted (docs/performance.md, "Start-up"). Every other command,
+    and this one with ``SENSISERVO_NO_JIT=0`` set, compiles. Tests drive :data:`app` in process
+    and keep the compiled kernels."""
+    import os
+    import sys
+
+    argv = sys.argv[1:]
+    if argv[:1] == ["run"] and "--features-only" in argv and "--world" not in argv and "SENSISERVO_NO_JIT" not in os.environ:
+        os.environ["SENSISERVO_NO_JIT"] = "1"
+    app(prog_name="sensiservo")

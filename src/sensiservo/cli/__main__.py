@@ -1,6 +1,6 @@
 """``python -m sensiservo.cli``."""
 
-from . import app
+from . import main
 
 if __name__ == "__main__":
-    app(prog_name="sensiservo")
+    main()

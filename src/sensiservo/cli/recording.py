@@ -14,6 +14,8 @@ RERUN_HELP = "write a Rerun recording FILE.rrd (needs pip install 'sensiservo[re
 
 def open_recorders(record: Path | None, rerun: Path | None, timed: bool = False) -> list:
     """The recorders the options ask for (bag first, then Rerun)."""
+    if record is None and rerun is None:
+        return []  # io.record imports rosbags and scipy (~0.5 s): not for a run that records nothing
     from ..io.record import BagRecorder, RecordError  # rosbags: only when a recording is asked for
 
     out = []
