@@ -27,7 +27,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .geometry import area_distances, directed_line_difference, directed_lines, line_angle_cs, line_difference, polygon_line_directions, polygon_lines
+from .geometry import area_distances, directed_line_difference, directed_lines, line_angle_cs, line_difference, polygon_lines_directions
 
 __all__ = ["FeatureSet", "FeatureError", "RECTANGLE_AREAS"]
 
@@ -51,6 +51,15 @@ class FeatureError:
         return {"point": f(self.points), "angle": f(self.line_theta), "rho": f(self.line_rho), "area": f(self.areas)}
 
 
+def _check_areas(areas, n_points: int, n_lines: int) -> tuple[tuple[int, int, int], ...]:
+    """``areas`` as a tuple of int triples ``(point, line_a, line_b)``, each index in range."""
+    out = tuple(tuple(int(i) for i in a) for a in areas)
+    for a in out:
+        if len(a) != 3 or not (0 <= a[0] < n_points) or not all(0 <= j < n_lines for j in a[1:]):
+            raise ValueError(f"FeatureSet: area {a} must be (point index, line index, line index) within range")
+    return out
+
+
 @dataclass(frozen=True)
 class FeatureSet:
     """Points ``(n, 2)`` and lines ``(m, 2)`` as ``(rho, theta)`` on the normalized plane, plus area definitions.
@@ -65,6 +74,8 @@ class FeatureSet:
     directions: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if getattr(self, "_valid", False):  # built by from_corners from checked corners
+            return
         pts = np.asarray(self.points, dtype=float).reshape(-1, 2)
         lns = np.asarray(self.lines, dtype=float).reshape(-1, 2)
         if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(lns))):
@@ -77,10 +88,7 @@ class FeatureSet:
                 raise ValueError(f"FeatureSet: directions must be one +1/-1 per line ({len(lns)}), got {self.directions!r}")
             dirs.flags.writeable = False
             object.__setattr__(self, "directions", dirs)
-        areas = tuple(tuple(int(i) for i in a) for a in self.areas)
-        for a in areas:
-            if len(a) != 3 or not (0 <= a[0] < len(pts)) or not all(0 <= j < len(lns) for j in a[1:]):
-                raise ValueError(f"FeatureSet: area {a} must be (point index, line index, line index) within range")
+        areas = _check_areas(self.areas, len(pts), len(lns))
         # read-only: a validated feature set stays valid (laws need not check it again)
         pts = pts.copy() if pts.base is not None or pts is self.points else pts
         lns = lns.copy() if lns.base is not None or lns is self.lines else lns
@@ -94,9 +102,16 @@ class FeatureSet:
     def from_corners(cls, corners: ArrayLike, areas: tuple[tuple[int, int, int], ...] = RECTANGLE_AREAS) -> "FeatureSet":
         """Points = the corners; line ``j`` through corners ``j`` and ``j+1`` (closed polygon),
         directed from corner ``j`` to ``j + 1``."""
-        c = np.asarray(corners, dtype=float).reshape(-1, 2)
-        lines = polygon_lines(c)
-        return cls(points=c, lines=lines, areas=areas, directions=polygon_line_directions(c, lines))
+        c = np.array(corners, dtype=float).reshape(-1, 2)  # a copy: it becomes read-only
+        lines, directions = polygon_lines_directions(c)  # raises unless the corners are finite and distinct
+        # valid by construction (finite, rho >= 0, directions +-1): skip __post_init__'s checks,
+        # a third of a feature-level loop step (issue 27)
+        fs = object.__new__(cls)
+        for a in (c, lines, directions):
+            a.flags.writeable = False
+        for k, v in (("points", c), ("lines", lines), ("areas", _check_areas(areas, len(c), len(lines))), ("directions", directions), ("_valid", True)):
+            object.__setattr__(fs, k, v)
+        return fs
 
     @property
     def n_points(self) -> int:

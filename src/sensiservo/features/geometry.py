@@ -24,6 +24,7 @@ __all__ = [
     "wrap_angle",
     "normalize_line",
     "line_through",
+    "polygon_lines_directions",
     "intersect",
     "foot_point",
     "neighbour_points",
@@ -77,16 +78,17 @@ def line_through(p: ArrayLike, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     shape = p.shape[:-1]
     out = np.empty((int(np.prod(shape)), 2))
     # compiled: the sensor makes the four lines of every view (~50 us a view in NumPy)
-    if not _lines_through(np.ascontiguousarray(p.reshape(-1, 2)), np.ascontiguousarray(q.reshape(-1, 2)), out):
+    if not _lines_through(np.ascontiguousarray(p.reshape(-1, 2)), np.ascontiguousarray(q.reshape(-1, 2)), out, np.empty(len(out))):
         raise ValueError("line_through: the two points must be distinct and finite")
     out = out.reshape(shape + (2,))
     return out[..., 0], out[..., 1]
 
 
 @jit
-def _lines_through(P, Q, out):
-    """:func:`line_through` pair by pair into ``out (K, 2)``; False if a pair is not two distinct
-    finite points."""
+def _lines_through(P, Q, out, dirs):
+    """:func:`line_through` pair by pair into ``out (K, 2)``, and into ``dirs (K,)`` +1, or -1
+    where the normal was turned to make ``rho >= 0`` (:func:`polygon_line_directions`); False if
+    a pair is not two distinct finite points."""
     for k in range(P.shape[0]):
         nx, ny = Q[k, 1] - P[k, 1], -(Q[k, 0] - P[k, 0])  # q - p turned by -90 deg
         norm = math.hypot(nx, ny)
@@ -94,8 +96,10 @@ def _lines_through(P, Q, out):
             return False
         nx, ny = nx / norm, ny / norm
         rho = P[k, 0] * nx + P[k, 1] * ny
+        dirs[k] = 1.0
         if rho < 0:  # the normal pointing away from the origin: rho >= 0
             nx, ny = -nx, -ny
+            dirs[k] = -1.0
         theta = math.atan2(ny, nx)
         out[k, 0] = abs(rho)
         out[k, 1] = math.pi if theta == -math.pi else theta  # (-pi, pi]: atan2(-0.0, -1) is -pi
@@ -251,12 +255,20 @@ def polygon_lines(corners: ArrayLike) -> np.ndarray:
 
     ``corners (..., n, 2)`` gives ``(..., n, 2)``, so N polygons are done in one call.
     """
+    return polygon_lines_directions(corners)[0]
+
+
+def polygon_lines_directions(corners: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`polygon_lines` and their :func:`polygon_line_directions` in one compiled pass:
+    ``(..., n, 2)`` lines and ``(..., n)`` directions (+1 where the directed normal of corner
+    ``j -> j + 1`` is the ``rho >= 0`` one, -1 where :func:`line_through` turned it)."""
     c = np.asarray(corners, dtype=float)
     nxt = np.roll(c, -1, axis=-2)
     out = np.empty(c.shape)
-    if not _lines_through(np.ascontiguousarray(c.reshape(-1, 2)), np.ascontiguousarray(nxt.reshape(-1, 2)), out.reshape(-1, 2)):
+    dirs = np.empty(c.shape[:-1])
+    if not _lines_through(np.ascontiguousarray(c.reshape(-1, 2)), np.ascontiguousarray(nxt.reshape(-1, 2)), out.reshape(-1, 2), dirs.reshape(-1)):
         raise ValueError("line_through: the two points must be distinct and finite")
-    return out
+    return out, dirs
 
 
 def area_distances(points: np.ndarray, lines: np.ndarray, areas) -> tuple[np.ndarray, np.ndarray]:
