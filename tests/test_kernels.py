@@ -222,12 +222,39 @@ def test_batch_is_bit_equal_to_single_steps(rng):
     for i in range(N):
         kernels.proposed_step(P[i], L[i], des.points, des.oriented_lines, des.oriented_line_cs, des.area_values(), Zp[i], Zl[i], ar, prm, o1, s1)
         assert np.array_equal(out[i], o1) and np.array_equal(sw[i], s1)
-    ibvs = ClassicalIBVS()
-    outi = np.empty((N, kernels.IBVS.size))
-    kernels.ibvs_step_batch(P, Pd, Zp, *ibvs.kernel_params(), outi)
-    for i in range(N):
-        kernels.ibvs_step(P[i], des.points, Zp[i], *ibvs.kernel_params(), o1[: kernels.IBVS.size])
-        assert np.array_equal(outi[i], o1[: kernels.IBVS.size])
+
+
+def test_batched_ibvs_equals_the_svd_reference(rng):
+    """The batched IBVS kernel (Givens-built Cholesky factor of the normal equations, no
+    eigen-decomposition) against ``ClassicalIBVS``'s NumPy/SVD reference: the same twist to
+    1e-12 relative, its condition bound within [cond_2, 6 cond_2] of the SVD's, convergence and
+    limits as the reference; points in a line (rank < 6) and bad depths handed back."""
+    N = 200
+    scenes = [scene(rng) for _ in range(N)]
+    P = np.stack([s[0].points for s in scenes])
+    Pd = np.stack([s[1].points for s in scenes])
+    Zp = np.stack([s[2].points for s in scenes])
+    Pd[:10] = P[:10] + rng.normal(0, 1e-3, (10, 4, 2))  # converged scenes (errors below the threshold)
+    P[10] = P[10, 0]  # one point four times: L_x has rank 2
+    Zp[11, 2] = -0.3  # a bad depth
+    for law in (ClassicalIBVS(), ClassicalIBVS(limits=StepLimits(rule="per_axis")), ClassicalIBVS(limits=None)):
+        out = np.empty((N, kernels.IBVS.size))
+        kernels.ibvs_step_batch(P, Pd, Zp, *law.kernel_params(), out)
+        r = kernels.IBVS.view(out)
+        assert r.status[10] == kernels.STATUS_ILL and r.status[11] == kernels.STATUS_BAD_INPUT
+        for i in range(N):
+            if i in (10, 11):
+                continue
+            ref = law.reference_step(FeatureSet(points=P[i]), FeatureSet(points=Pd[i]), DepthEstimate(Zp[i]))
+            assert r.status[i] == kernels.STATUS_OK and bool(r.converged[i]) == ref.converged == (i < 10)
+            np.testing.assert_allclose(r.twist[i], ref.twist, rtol=0, atol=1e-12 * max(np.max(np.abs(ref.twist)), 1e-300))
+            if not ref.converged:
+                c = ref.diagnostics.matrices["L_x"].cond
+                assert c * (1 - 1e-9) <= r.cond[i] <= 6 * c and r.scale[i] == pytest.approx(ref.diagnostics.limit_scale, rel=1e-12)
+    # ill-conditioned but full rank: the kernel declines above max_cond
+    out = np.empty((1, kernels.IBVS.size))
+    kernels.ibvs_step_batch(P[12:13], Pd[12:13], Zp[12:13] * 1e5, *ClassicalIBVS().kernel_params(), out)
+    assert kernels.IBVS.view(out).status[0] == kernels.STATUS_ILL
 
 
 @pytest.mark.skipif(not kernels.JIT, reason="numba not installed: the kernels already run as Python")

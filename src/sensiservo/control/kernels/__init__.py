@@ -10,13 +10,15 @@ compiled by numba when it is installed:
   ``A^T b`` are accumulated, feature by feature;
 - a 3x3 Gram matrix (the proposed law's L_lw, L_xv, L_xsv) is solved in closed form
   (:func:`solve3`: eigenvalues of the characteristic cubic for the condition number, the
-  adjugate for the solve); the 6x6 one of IBVS is diagonalised by cyclic Jacobi
-  (:func:`sym_eig`). A matrix whose condition exceeds ``max_cond`` (forming ``A^T A``
+  adjugate for the solve); the 6x6 one of a single IBVS step is diagonalised by cyclic
+  Jacobi (:func:`sym_eig`, which gives the exact condition number its diagnostics report),
+  a batch's is solved through its Cholesky factor built by Givens rotations
+  (``_givens_row``, closed form, with a condition bound). A matrix whose condition exceeds ``max_cond`` (forming ``A^T A``
   squares it) is *not* solved here: the step reports ``STATUS_ILL`` and the caller takes the
   reference SVD path (``tests/test_kernels.py`` checks both paths agree where both apply);
 - one scene of a batch is computed by exactly the code of a single step (bit-for-bit,
-  tested): IBVS's batch loops the single-scene kernel; the proposed law's single step is its
-  batch kernel on a batch of one, whose scene loop indexes every array through the scene
+  tested) for the proposed law: its single step is its batch kernel on a batch of one
+  (IBVS's batch kernel agrees with the reference to ~1e-14, tested), whose scene loop indexes every array through the scene
   (no per-scene slice, call or allocation: numba updates an array's reference count,
   atomically, for each: with two small allocations, a quarter of the step).
 

@@ -13,7 +13,7 @@ from .layout import (
     K_DEROTATE, K_GAIN_V, K_GAIN_W, K_MAX_COND, K_PER_AXIS, K_UNDIRECTED, K_MAX_R, K_MAX_T, K_MONITOR, K_SIGN, K_T_ANGLE, K_T_AREA, K_T_POINT,
     P_COND, P_CONV, P_EANGLE, P_EAREA, P_EPOINT, P_ERHO, P_GAIN, P_NCAW, P_OUT, P_SCALE, P_STATUS, P_SW, P_TWIST, P_VCAP, P_VCAW, P_W,
 )
-from .linalg import _gram_solve, _limit, _limit6, solve3
+from .linalg import _givens_row, _gram_solve, _limit, _limit6, _triangular_cond, solve3
 from .rows import _angle_error_cs, _circular_mean, _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
 
 
@@ -299,6 +299,77 @@ def ibvs_step(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond, out):
 
 @_jit
 def ibvs_step_batch(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond, out):
-    """:func:`ibvs_step` for scenes ``s = 0..N-1`` (``P``, ``Pd (N, n, 2)``, ``Zp (N, n)``)."""
+    """Classical IBVS for scenes ``s = 0..N-1`` (``P``, ``Pd (N, n, 2)``, ``Zp (N, n)``, ``out
+    (N, I_OUT)``): the twist of :func:`ibvs_step` (eq. 1 stacked, ``-diag(gains) L_x^+ (s -
+    s*)``), without its iterative eigen-decomposition.
+
+    The normal equations ``L^T L x = L^T e`` are solved through their Cholesky factor ``R``
+    (upper triangular, ``R^T R = L^T L``), built row by row of ``L`` by Givens rotations
+    (:func:`_givens_row`) -- a finite, closed-form sequence of operations -- so ``L^T L`` is
+    never formed and the solve loses ``eps cond(L)``, not ``eps cond(L)^2``; then ``R x = Q^T e``
+    by back substitution. The condition test uses ``cond_F(R) = |R|_F |R^-1|_F``, an upper
+    bound of the 2-norm condition number of ``L`` (at most ``n = 6`` times it): a scene with
+    ``cond_F > max_cond`` (or a zero pivot: rank < 6) reports ``STATUS_ILL`` and the caller
+    takes the reference SVD path, as for the other kernels. The ``cond`` slot holds that bound
+    (the single step's is the exact 2-norm value). Same twist as ``ClassicalIBVS`` to ~1e-14
+    relative at ``cond ~ 100`` (``tests/test_kernels.py``). Every array is indexed through
+    the scene (no per-scene slice or call: see :func:`proposed_step_batch`).
+    """
+    R = np.empty((6, 6))
+    z = np.empty(6)
+    row = np.empty(6)
+    Ri = np.empty((6, 6))
     for s in range(P.shape[0]):
-        ibvs_step(P[s], Pd[s], Zp[s], gains, max_t, max_r, per_axis, t_point, max_cond, out[s])
+        for i in range(I_OUT):
+            out[s, i] = 0.0
+        for p in range(6):
+            z[p] = 0.0
+            for q in range(6):
+                R[p, q] = 0.0
+        e_point = 0.0
+        ok = True
+        for i in range(P.shape[1]):
+            x = P[s, i, 0]
+            y = P[s, i, 1]
+            zz = Zp[s, i]
+            if not (zz > 0.0 and zz < math.inf):
+                ok = False
+                break
+            iz = 1.0 / zz
+            ex = x - Pd[s, i, 0]
+            ey = y - Pd[s, i, 1]
+            e_point = max(e_point, abs(ex), abs(ey))
+            # the two rows of eq. (1) (``_point_rows``), rotated into R one after the other
+            row[0], row[1], row[2], row[3], row[4], row[5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
+            _givens_row(R, z, row, ex)
+            row[0], row[1], row[2], row[3], row[4], row[5] = 0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x
+            _givens_row(R, z, row, ey)
+        if not ok:
+            out[s, I_STATUS] = STATUS_BAD_INPUT
+            continue
+        out[s, I_EPOINT] = e_point
+        cond = _triangular_cond(R, Ri)
+        if not (cond > 0.0 and cond <= max_cond):
+            out[s, I_STATUS] = STATUS_ILL
+            continue
+        out[s, I_COND] = cond
+        for p in range(5, -1, -1):  # R x = z: x = R^-1 z (Ri is R^-1, upper triangular)
+            acc = 0.0
+            for q in range(p, 6):
+                acc += Ri[p, q] * z[q]
+            v = -gains[p] * acc
+            ok = ok and abs(v) < math.inf
+            out[s, I_TWIST + p] = v
+        if not ok:
+            out[s, I_STATUS] = STATUS_BAD_INPUT
+            continue
+        if e_point < t_point:
+            out[s, I_CONV] = 1.0
+            out[s, I_SCALE] = 1.0
+            for i in range(6):
+                out[s, I_TWIST + i] = 0.0
+            continue
+        t0, t1, t2, t3, t4, t5, scale = _limit6(out[s, I_TWIST], out[s, I_TWIST + 1], out[s, I_TWIST + 2], out[s, I_TWIST + 3], out[s, I_TWIST + 4], out[s, I_TWIST + 5],
+                                                max_t, max_r, per_axis)
+        out[s, I_TWIST], out[s, I_TWIST + 1], out[s, I_TWIST + 2], out[s, I_TWIST + 3], out[s, I_TWIST + 4], out[s, I_TWIST + 5] = t0, t1, t2, t3, t4, t5
+        out[s, I_SCALE] = scale

@@ -101,6 +101,59 @@ def _gram_solve(G, b, x, max_cond, V, lam):
 
 
 @_jit
+def _givens_row(R, z, row, beta):
+    """Add the row ``row (n,)`` with right-hand side ``beta`` to the least-squares triangle
+    ``(R, z)`` (``R`` upper triangular ``(n, n)``): after every row of ``A`` and entry of ``b``,
+    ``R^T R = A^T A`` and ``R^T z = A^T b`` (the Cholesky factor of the normal equations,
+    without forming them). One Givens rotation per column zeroes the row against ``R``;
+    ``row`` is destroyed."""
+    n = R.shape[0]
+    for j in range(n):
+        a = row[j]
+        if a == 0.0:
+            continue
+        d = R[j, j]
+        rho = math.sqrt(d * d + a * a)
+        c = d / rho
+        s = a / rho
+        R[j, j] = rho
+        for k in range(j + 1, n):
+            rk = R[j, k]
+            ak = row[k]
+            R[j, k] = c * rk + s * ak
+            row[k] = c * ak - s * rk
+        zj = z[j]
+        z[j] = c * zj + s * beta
+        beta = c * beta - s * zj
+
+
+@_jit
+def _triangular_cond(R, Ri):
+    """``|R|_F |R^-1|_F`` of an upper triangular ``R (n, n)``, with ``R^-1`` into ``Ri`` (upper
+    triangular, by back substitution), or -1 for a zero pivot. It bounds the 2-norm condition
+    number: ``cond_2(R) <= cond_F(R) <= n cond_2(R)``."""
+    n = R.shape[0]
+    nr = 0.0
+    ni = 0.0
+    for j in range(n):
+        if R[j, j] == 0.0:
+            return -1.0
+    for j in range(n - 1, -1, -1):  # column j of R^-1
+        for i in range(n):
+            Ri[i, j] = 0.0
+        Ri[j, j] = 1.0 / R[j, j]
+        for i in range(j - 1, -1, -1):
+            acc = 0.0
+            for k in range(i + 1, j + 1):
+                acc += R[i, k] * Ri[k, j]
+            Ri[i, j] = -acc / R[i, i]
+        for i in range(j + 1):
+            nr += R[i, j] * R[i, j]
+            ni += Ri[i, j] * Ri[i, j]
+    return math.sqrt(nr * ni)
+
+
+@_jit
 def solve3(g00, g01, g02, g11, g12, g22, b0, b1, b2, max_cond):
     """Closed-form ``x = G^-1 b`` for a symmetric 3x3 Gram matrix ``G = A^T A`` (upper entries).
 
