@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from spatialmath import SE3
 
-from sensiservo.control import ClassicalIBVS, HybridVS, PartiallyDecoupledIBVS, ScaledDepthEstimator, TriangulationDepthEstimator
+from sensiservo.control import ClassicalIBVS, PartiallyDecoupledIBVS, ScaledDepthEstimator, ServoLaw, TriangulationDepthEstimator
 from sensiservo.sim import Guard, RectangleTarget, offset_pose
 from sensiservo.sim.envelope import Envelope
 from sensiservo.sim.batch import run_batch, se3_exp
@@ -87,10 +87,22 @@ def test_batch_stop_reasons(rng):
     assert list(b.steps) == [2, 2, 2] and b.reason == ["max_steps"] * 3
 
 
+class _OtherLaw(ServoLaw):
+    """A law the batched engine does not know (only its type matters: run_batch refuses it first)."""
+
+    name = "other"
+
+    def _command(self, current, desired, depth, err, diag):
+        raise AssertionError("never stepped")
+
+    def is_converged(self, err, diag):
+        raise AssertionError("never stepped")
+
+
 def test_batch_rejects_what_it_cannot_run(rng):
     T0s = scenes(rng, 2)
-    with pytest.raises(ValueError, match="no batched kernel"):
-        run_batch(HybridVS(desired_distance=0.48), TARGET, T_DES, T0s)
+    with pytest.raises(ValueError, match="no batched kernel for the 'other' law"):
+        run_batch(_OtherLaw(), TARGET, T_DES, T0s)
     with pytest.raises(ValueError, match="use_lambda_theta"):
         run_batch(PartiallyDecoupledIBVS(use_lambda_theta=True), TARGET, T_DES, T0s)
     with pytest.raises(ValueError, match="one entry per initial pose"):

@@ -54,7 +54,12 @@ __all__ = [
     "HybridVS",
     "HomographyPose",
     "extended_interaction",
+    "extended_interactions",
     "refine_homography",
+    "refine_homographies",
+    "euclidean_homographies",
+    "hybrid_commands",
+    "hybrid_converged",
     "decompose_with_normal",
 ]
 
@@ -63,15 +68,25 @@ def extended_interaction(x: float, y: float, Z: float) -> tuple[np.ndarray, np.n
     """``(L_v, L_vw)`` of the extended image coordinates ``(x, y, log Z)`` of a point at depth
     ``Z`` (m) imaged at ``(x, y)``: ``d/dt (x, y, log Z) = L_v v + L_vw w`` (Malis et al.
     1999; rows 1-2 are the point interaction matrix, row 3 is ``(dZ/dt) / Z``)."""
-    rows = point_rows(np.array([float(x)]), np.array([float(y)]), 1.0 / Z)[0]  # eq. (1)
-    L_v = np.vstack([rows[:, :3], [0.0, 0.0, -1.0 / Z]])
-    L_vw = np.vstack([rows[:, 3:], [-y, x, 0.0]])
+    L_v, L_vw = extended_interactions(np.array([float(x)]), np.array([float(y)]), np.array([float(Z)]))
+    return L_v[0], L_vw[0]
+
+
+def extended_interactions(x: np.ndarray, y: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`extended_interaction` of ``k`` points at once: ``(L_v, L_vw)``, each ``(k, 3, 3)``."""
+    rows = point_rows(x, y, 1.0 / Z)  # eq. (1)
+    L_v = np.zeros((len(x), 3, 3))
+    L_vw = np.zeros((len(x), 3, 3))
+    L_v[:, :2], L_vw[:, :2] = rows[:, :, :3], rows[:, :, 3:]
+    L_v[:, 2, 2] = -1.0 / Z
+    L_vw[:, 2, 0], L_vw[:, 2, 1] = -y, x
     return L_v, L_vw
 
 
 def _transfer(h: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    w = P @ h[6:9]
-    return (P @ h[0:3]) / w, (P @ h[3:6]) / w, w
+    """``(u, v, w)`` of the homographies ``h (k, 9)`` applied to the points ``P (k, n, 3)``."""
+    w = np.matmul(P, h[:, 6:9, None])[..., 0]
+    return np.matmul(P, h[:, 0:3, None])[..., 0] / w, np.matmul(P, h[:, 3:6, None])[..., 0] / w, w
 
 
 def refine_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iterations: int = 5) -> np.ndarray:
@@ -83,38 +98,105 @@ def refine_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iteration
     sensitivity is ~sqrt of that where its two solutions nearly coincide (translation along
     the normal, i.e. the camera backing away from the target), which gave up to 1.5e-4 rad of
     rotation error on exact features. A step is kept only if it lowers the cost, so noisy
-    data cannot make things worse.
+    data cannot make things worse. It is :func:`refine_homographies` on one homography.
     """
-    P = np.column_stack([src, np.ones(len(src))])
-    h = np.asarray(H, dtype=float).ravel() / np.linalg.norm(H)
-    n = len(src)
+    return refine_homographies(np.asarray(H, dtype=float)[None], np.asarray(src, dtype=float)[None], np.asarray(dst, dtype=float)[None], iterations)[0]
 
-    def cost(h):
+
+def refine_homographies(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iterations: int = 5) -> np.ndarray:
+    """:func:`refine_homography` of ``k`` homographies ``H (k, 3, 3)`` from ``src``, ``dst (k,
+    n, 2)`` at once (the batched engine's 2.5-D VS), each with its own stopping rule."""
+    k, n = src.shape[:2]
+    P = np.concatenate([src, np.ones((k, n, 1))], axis=2)
+    h = H.reshape(k, 9) / np.linalg.norm(H.reshape(k, 9), axis=1)[:, None]
+
+    def cost(h, P, dst):
         u, v, w = _transfer(h, P)
-        if np.any(w == 0):
-            return np.inf, None
-        r = np.concatenate([u - dst[:, 0], v - dst[:, 1]])
-        return float(r @ r), r
+        r = np.concatenate([u - dst[..., 0], v - dst[..., 1]], axis=1)
+        return np.where(np.any(w == 0, axis=1), np.inf, (r * r).sum(axis=1)), r
 
-    c, r = cost(h)
+    c, r = cost(h, P, dst)
+    go = np.isfinite(c) & (c != 0.0)
     for _ in range(iterations):
-        if r is None or c == 0.0:
+        i = np.flatnonzero(go)
+        if not len(i):
             break
-        u, v, w = _transfer(h, P)
-        J = np.zeros((2 * n, 9))
-        J[:n, 0:3] = P / w[:, None]
-        J[:n, 6:9] = -(u / w)[:, None] * P
-        J[n:, 3:6] = P / w[:, None]
-        J[n:, 6:9] = -(v / w)[:, None] * P
-        # J has the scale of h in its null space; lstsq's minimum-norm step ignores it.
-        step = np.linalg.lstsq(J, -r, rcond=None)[0]
-        h_new = h + step
-        h_new /= np.linalg.norm(h_new)
-        c_new, r_new = cost(h_new)
-        if not c_new < c:
-            break
-        h, c, r = h_new, c_new, r_new
-    return h.reshape(3, 3)
+        u, v, w = _transfer(h[i], P[i])
+        Pw = P[i] / w[..., None]
+        J = np.zeros((len(i), 2 * n, 9))
+        J[:, :n, 0:3] = Pw
+        J[:, :n, 6:9] = -(u / w)[..., None] * P[i]
+        J[:, n:, 3:6] = Pw
+        J[:, n:, 6:9] = -(v / w)[..., None] * P[i]
+        # J has the scale of h in its null space; the minimum-norm step (lstsq's cutoff) ignores it.
+        step = np.matmul(np.linalg.pinv(J, rtol=max(2 * n, 9) * np.finfo(float).eps), -r[i][..., None])[..., 0]
+        h_new = h[i] + step
+        h_new /= np.linalg.norm(h_new, axis=1)[:, None]
+        c_new, r_new = cost(h_new, P[i], dst[i])
+        better = c_new < c[i]
+        a = i[better]
+        h[a], c[a], r[a] = h_new[better], c_new[better], r_new[better]
+        go[i[~better]] = False
+        go[a] = c[a] != 0.0
+    return h.reshape(k, 3, 3)
+
+
+def euclidean_homographies(H: np.ndarray, src: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
+    """Each ``H (k, 3, 3)`` (desired -> current, from the desired points ``src (k, n, 2)``) as a
+    Euclidean homography: middle singular value 1, the sign that puts every point in front
+    (``(H m*)_z = Z / Z* > 0``). Returns ``(H, ratio (k, n), problem)``, ``problem[i]`` None or
+    why scene ``i`` has no rigid motion (degenerate, points behind a camera, mirrored)."""
+    sv = np.linalg.svd(H, compute_uv=False)
+    H = H / sv[:, 1, None, None]  # a Euclidean homography has middle singular value 1
+    mstar = np.concatenate([src, np.ones(src.shape[:2] + (1,))], axis=2)
+    ratio = np.matmul(mstar, H[:, 2, :, None])[..., 0]  # (H m*)_z = Z / Z*: must be > 0 for all, which fixes the sign of H
+    flip = np.all(ratio < 0, axis=1)
+    H[flip], ratio[flip] = -H[flip], -ratio[flip]
+    det = np.linalg.det(H)
+    problem: list[str | None] = [None] * len(H)
+    for i in range(len(H)):
+        if not sv[i, 2] > 1e-9 * sv[i, 0]:
+            problem[i] = f"degenerate homography (singular values {sv[i]})"
+        elif not np.all(ratio[i] > 0):
+            problem[i] = f"homography puts some points behind a camera (Z/Z* = {ratio[i]})"
+        # det(R + t n^T) = 1 + n^T R^T t = d / d* (distance ratio to the plane) > 0 for a rigid motion.
+        elif not det[i] > 0:
+            problem[i] = "orientation-reversing homography (mirrored points): no rigid motion"
+    return H, ratio, problem
+
+
+def hybrid_commands(law: "HybridVS", P: np.ndarray, Pd: np.ndarray, ratio: np.ndarray, n: np.ndarray, R: np.ndarray) -> dict:
+    """The 2-1/2-D command of ``k`` scenes from their selected decompositions (``ratio (k,)``
+    ``Z / Z*`` of the reference point, ``n (k, 3)``, ``R (k, 3, 3) = cR_c*``) and the reference
+    point ``P``, ``Pd (k, 2)`` (current, desired): ``w = -lambda_w theta u``, ``v = -L_v^-1
+    (lambda_v e_v + L_vw w)`` (Malis et al. 1999; module docstring). Returns the arrays ``v``,
+    ``w``, ``v_error``, ``v_compensation``, ``e_v``, ``theta_u``, ``angle`` (``|theta u|``), ``L_v_sv`` (singular values)
+    and ``ok`` (False: L_v non-finite or of rank < 3; the reference raises through
+    :func:`pinv_checked` there)."""
+    x, y, xs, ys = P[:, 0], P[:, 1], Pd[:, 0], Pd[:, 1]
+    mstar = np.stack([xs, ys, np.ones(len(xs))], axis=1)
+    Zstar = law.desired_distance / np.matmul(n[:, None, :], mstar[..., None])[:, 0, 0]
+    Z = ratio * Zstar
+    tu = theta_u(np.swapaxes(R, 1, 2))  # c*R_c = (cR_c*)^T
+    w = -law.gain_rotation * tu
+    e_v = np.stack([x - xs, y - ys, np.log(ratio)], axis=1)
+    L_v, L_vw = extended_interactions(x, y, Z)
+    finite = np.all(np.isfinite(L_v), axis=(1, 2))
+    U, sv, Vt = np.linalg.svd(np.where(finite[:, None, None], L_v, np.eye(3)))
+    tol = 1e-10 * sv[:, :1]  # pinv_checked's rule
+    ok = finite & np.all(sv > tol, axis=1)
+    inv_s = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0), 0.0)
+    L_v_inv = np.matmul(np.swapaxes(Vt, 1, 2) * inv_s[:, None, :], np.swapaxes(U, 1, 2))
+    v_error = -np.matmul(L_v_inv, (law.gain_translation * e_v)[..., None])[..., 0]
+    v_comp = -np.matmul(L_v_inv, np.matmul(L_vw, w[..., None]))[..., 0]
+    angle = np.sqrt(tu[:, 0] * tu[:, 0] + tu[:, 1] * tu[:, 1] + tu[:, 2] * tu[:, 2])
+    return dict(v=v_error + v_comp, w=w, v_error=v_error, v_compensation=v_comp, e_v=e_v, theta_u=tu, angle=angle, L_v_sv=sv, ok=ok)
+
+
+def hybrid_converged(th: Thresholds, angle: np.ndarray, point_error: np.ndarray, log_depth: np.ndarray) -> np.ndarray:
+    """:meth:`HybridVS.is_converged` of ``k`` scenes: ``|theta u|``, the reference point's
+    errors ``(k, 2)`` and ``|log(Z / Z*)|``."""
+    return (angle < th.angle) & np.all(np.abs(point_error) < th.point, axis=1) & (log_depth < th.log_depth)
 
 
 def decompose_with_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -259,36 +341,38 @@ class HybridVS(ServoLaw):
         key = src.tobytes()
         if key != self._desired_key:
             self._normal, self._desired_key = None, key
+        H = refine_homography(self.find_homography(src, dst), src, dst)
+        (H,), (ratio,), (problem,) = euclidean_homographies(H[None], src[None])
+        if problem is not None:
+            raise ServoInputError(f"{self.name}: {problem}")
+        prior = self._normal if self._normal is not None else self.normal_prior
+        prior_name = "previous step's normal" if self._normal is not None else "normal prior"
+        R, t, n, candidates, rule, held = self.decompose(H, src, dst, prior, prior_name, notes)
+        if held:
+            self._normal = n
+        notes.append(f"2.5d: {rule}")
+        return HomographyPose(H=H, R=R, t=t, n=n, ratio=ratio, candidates=candidates, rule=rule)
 
+    def find_homography(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """``cv2.findHomography(src, dst, 0)`` (least squares on all points), checked."""
         try:
             H, _ = cv2.findHomography(src, dst, 0)
         except cv2.error as e:
             raise ServoInputError(f"{self.name}: findHomography failed: {e}") from None
         if H is None or np.shape(H) != (3, 3) or not np.all(np.isfinite(H)):
             raise ServoInputError(f"{self.name}: no homography (degenerate, e.g. collinear, points)")
-        H = refine_homography(H, src, dst)
-        sv = np.linalg.svd(H, compute_uv=False)
-        if not sv[2] > 1e-9 * sv[0]:
-            raise ServoInputError(f"{self.name}: degenerate homography (singular values {sv})")
-        H = H / sv[1]  # a Euclidean homography has middle singular value 1
-        mstar = np.column_stack([src, np.ones(len(src))])
-        ratio = mstar @ H[2]  # (H m*)_z = Z / Z*: must be > 0 for all, which fixes the sign of H
-        if np.all(ratio < 0):
-            H, ratio = -H, -ratio
-        if not np.all(ratio > 0):
-            raise ServoInputError(f"{self.name}: homography puts some points behind a camera (Z/Z* = {ratio})")
-        # det(R + t n^T) = 1 + n^T R^T t = d / d* (distance ratio to the plane) > 0 for a rigid motion.
-        if not np.linalg.det(H) > 0:
-            raise ServoInputError(f"{self.name}: orientation-reversing homography (mirrored points): no rigid motion")
+        return H
 
+    def decompose(self, H: np.ndarray, src: np.ndarray, dst: np.ndarray, prior: np.ndarray, prior_name: str, notes: list[str] | None):
+        """The selected decomposition of the Euclidean ``H`` (see the class docstring):
+        ``(R, t, n, candidates, rule, held)``; ``held``: ``n`` is the normal to hold for the
+        next step (False in the near-rotation branch, which keeps the held one). ``notes``
+        None: no notes (the batched engine)."""
         try:
             _, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
         except cv2.error as e:
             raise ServoInputError(f"{self.name}: decomposeHomographyMat failed: {e}") from None
         normals = [np.asarray(n, dtype=float).ravel() for n in ns]
-        prior = self._normal if self._normal is not None else self.normal_prior
-        prior_name = "previous step's normal" if self._normal is not None else "normal prior"
-
         if len(normals) and all(np.linalg.norm(n) > 0.5 for n in normals):
             keep = cv2.filterHomographyDecompByVisibleRefpoints(
                 Rs, ns, src.astype(np.float32).reshape(-1, 1, 2), dst.astype(np.float32).reshape(-1, 1, 2)
@@ -305,23 +389,20 @@ class HybridVS(ServoLaw):
                 rule = "unique visible solution"
             else:
                 rule = f"{len(keep)} visible solutions: normal closest to the {prior_name}"
-                ang = np.sort(np.degrees(np.arccos(np.clip(dots, -1.0, 1.0))))
-                # The two solutions merge as R^T t becomes parallel to n; near that the
-                # companion's normal is close to the true one and noise could swap them.
-                if ang[1] - ang[0] < 1.0:
-                    notes.append(f"2.5d: candidate normals {ang[0]:.3f} and {ang[1]:.3f} deg from the {prior_name}")
-            self._normal = n
-            candidates = len(keep)
-        else:
-            # OpenCV's pure-rotation branch (n = 0, t = 0, R = H): hold the normal, see class doc.
-            n = prior / np.linalg.norm(prior)
-            R, t = decompose_with_normal(H, n)
-            if not (np.all(mstar @ n > 0) and np.all(np.column_stack([dst, np.ones(len(dst))]) @ (R @ n) > 0)):
-                raise ServoInputError(f"{self.name}: the held normal puts points behind a camera")
-            rule = f"near-rotation homography: decomposed with the {prior_name}"
-            candidates = 1
-        notes.append(f"2.5d: {rule}")
-        return HomographyPose(H=H, R=R, t=t, n=n, ratio=ratio, candidates=candidates, rule=rule)
+                if notes is not None:
+                    ang = np.sort(np.degrees(np.arccos(np.clip(dots, -1.0, 1.0))))
+                    # The two solutions merge as R^T t becomes parallel to n; near that the
+                    # companion's normal is close to the true one and noise could swap them.
+                    if ang[1] - ang[0] < 1.0:
+                        notes.append(f"2.5d: candidate normals {ang[0]:.3f} and {ang[1]:.3f} deg from the {prior_name}")
+            return R, t, n, len(keep), rule, True
+        # OpenCV's pure-rotation branch (n = 0, t = 0, R = H): hold the normal, see class doc.
+        n = prior / np.linalg.norm(prior)
+        R, t = decompose_with_normal(H, n)
+        mstar = np.column_stack([src, np.ones(len(src))])
+        if not (np.all(mstar @ n > 0) and np.all(np.column_stack([dst, np.ones(len(dst))]) @ (R @ n) > 0)):
+            raise ServoInputError(f"{self.name}: the held normal puts points behind a camera")
+        return R, t, n, 1, f"near-rotation homography: decomposed with the {prior_name}", False
 
     # -- the law -------------------------------------------------------------------------------
     def validate(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> None:
@@ -332,37 +413,25 @@ class HybridVS(ServoLaw):
     def _command(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None, err: FeatureError, diag: StepDiagnostics) -> np.ndarray:
         est = self.estimate(current, desired, diag.notes)
         i = self.reference_point
-        x, y = current.points[i]
-        xs, ys = desired.points[i]
-        mstar = np.array([xs, ys, 1.0])
-        Zstar = self.desired_distance / float(est.n @ mstar)
-        Z = float(est.ratio[i]) * Zstar
-
-        tu = theta_u(est.R.T)  # c*R_c = (cR_c*)^T
-        w = -self.gain_rotation * tu
-        e_v = np.array([x - xs, y - ys, np.log(est.ratio[i])])
-        L_v, L_vw = extended_interaction(x, y, Z)
-        L_v_inv, rep = pinv_checked(L_v, "L_v", need_rank=3)
-        v_error = -L_v_inv @ (self.gain_translation * e_v)
-        v_comp = -L_v_inv @ (L_vw @ w)
-        v = v_error + v_comp
-
+        c = hybrid_commands(self, current.points[i][None], desired.points[i][None], est.ratio[i : i + 1], est.n[None], est.R[None])
+        if not c["ok"][0]:  # non-finite or rank-deficient L_v: raise as the pseudo-inverse does
+            pinv_checked(extended_interaction(*current.points[i], float(est.ratio[i]) * self.desired_distance / float(est.n @ [*desired.points[i], 1.0]))[0], "L_v", need_rank=3)
+        v, w, tu, e_v, sv_v = c["v"][0], c["w"][0], c["theta_u"][0], c["e_v"][0], c["L_v_sv"][0]
         sv = np.linalg.svd(est.H, compute_uv=False)
-        diag.matrices["L_v"] = rep
+        diag.matrices["L_v"] = MatrixReport(shape=(3, 3), rank=3, cond=float(sv_v[0] / sv_v[-1]))
         diag.matrices["H"] = MatrixReport(shape=(3, 3), rank=3, cond=float(sv[0] / sv[2]))
         base = dict(diag.errors)
         diag.errors.update(
             point=float(max(abs(e_v[0]), abs(e_v[1]))),
             point_all=base.get("point", 0.0),
             line_angle=base.get("angle", 0.0),
-            angle=float(np.linalg.norm(tu)),
+            angle=float(c["angle"][0]),
             log_depth=float(abs(e_v[2])),
         )
-        diag.parts.update(v=v, w=w, v_error=v_error, v_compensation=v_comp, e_v=e_v, theta_u=tu, normal=est.n)
+        diag.parts.update(v=v, w=w, v_error=c["v_error"][0], v_compensation=c["v_compensation"][0], e_v=e_v, theta_u=tu, normal=est.n)
         diag.gain_rotation = self.gain_rotation
         return np.concatenate([v, w])
 
     def is_converged(self, err: FeatureError, diag: StepDiagnostics) -> bool:
-        th = self.thresholds
-        ep = np.abs(err.points[self.reference_point])
-        return bool(diag.errors["angle"] < th.angle and np.all(ep < th.point) and diag.errors["log_depth"] < th.log_depth)
+        e = diag.errors
+        return bool(hybrid_converged(self.thresholds, np.array([e["angle"]]), err.points[self.reference_point][None], np.array([e["log_depth"]]))[0])

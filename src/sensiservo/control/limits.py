@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["StepLimits", "Thresholds", "limit_step", "LIMIT_RULES"]
+__all__ = ["StepLimits", "Thresholds", "limit_step", "limit_steps", "LIMIT_RULES"]
 
 
 LIMIT_RULES = ("scale", "per_axis")
@@ -44,7 +44,7 @@ def limit_step(twist: np.ndarray, limits: StepLimits | None) -> tuple[np.ndarray
 
     Returns ``(twist, scale)``: for ``"scale"`` the factor applied (``<= 1``); for
     ``"per_axis"`` the smallest ratio of a clipped axis to its request (1 when nothing was
-    clipped). ``scale < 1`` means the step was limited.
+    clipped). ``scale < 1`` means the step was limited. It is :func:`limit_steps` on one twist.
 
     >>> limit_step(np.array([0.0, 0, 0.4, 0, 0, 0.0]), StepLimits())[1]
     0.5
@@ -53,15 +53,28 @@ def limit_step(twist: np.ndarray, limits: StepLimits | None) -> tuple[np.ndarray
     """
     if limits is None:
         return twist, 1.0
+    tw, scale = limit_steps(np.asarray(twist, dtype=float)[None], limits)
+    return tw[0], float(scale[0])
+
+
+def limit_steps(twists: np.ndarray, limits: StepLimits | None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`limit_step` of every row of ``twists (k, 6)``: ``(limited (k, 6), scales (k,))``."""
+    twists = np.asarray(twists, dtype=float)
+    if limits is None:
+        return twists, np.ones(len(twists))
     if limits.rule == "per_axis":
         cap = np.array([limits.max_translation_m] * 3 + [limits.max_rotation_rad] * 3)
-        clipped = np.clip(twist, -cap, cap)
-        big = np.abs(twist) > cap
-        return clipped, float(np.min(cap[big] / np.abs(twist[big]))) if np.any(big) else 1.0
-    t = np.max(np.abs(twist[:3]))
-    r = np.max(np.abs(twist[3:]))
-    scale = min(1.0, limits.max_translation_m / t if t > 0 else np.inf, limits.max_rotation_rad / r if r > 0 else np.inf)
-    return twist * scale, float(scale)
+        clipped = np.clip(twists, -cap, cap)
+        big = np.abs(twists) > cap
+        with np.errstate(divide="ignore"):
+            ratio = np.where(big, cap / np.where(big, np.abs(twists), 1.0), np.inf)
+        return clipped, np.minimum(1.0, ratio.min(axis=1))
+    t = np.max(np.abs(twists[:, :3]), axis=1)
+    r = np.max(np.abs(twists[:, 3:]), axis=1)
+    st = np.where(t > 0, limits.max_translation_m / np.where(t > 0, t, 1.0), np.inf)
+    sr = np.where(r > 0, limits.max_rotation_rad / np.where(r > 0, r, 1.0), np.inf)
+    scale = np.minimum(1.0, np.minimum(st, sr))
+    return twists * scale[:, None], scale
 
 
 @dataclass(frozen=True)

@@ -35,9 +35,9 @@ from .base import ServoLaw, StepDiagnostics
 from .depth import DepthEstimate
 from .errors import ServoInputError
 from .limits import StepLimits, Thresholds
-from .rotation import theta_u
+from .rotation import rotation_exp, theta_u
 
-__all__ = ["PBVS"]
+__all__ = ["PBVS", "polish_poses", "relative_poses", "pbvs_commands", "pbvs_converged"]
 
 
 class PBVS(ServoLaw):
@@ -102,14 +102,38 @@ class PBVS(ServoLaw):
         """``(cR_t, ct_t)``: the target frame in the camera frame from the 4 corners.
 
         IPPE gives both planar solutions; the one with the smaller reprojection error is
-        polished by ``cv2.solvePnPRefineLM``. Why the polish: OpenCV 5.1's IPPE loses
-        precision where its two solutions merge (plane perpendicular to the line of sight to
-        the target centre -- the desired view itself, and every pure rotation about the camera
-        centre from it): 3e-8 rad instead of 1e-13. Why the fallback to ``SOLVEPNP_SQPNP``:
+        polished by ``cv2.solvePnPRefineLM``, then by :func:`polish_poses` in float64. Why the
+        polish: OpenCV 5.1's IPPE loses precision where its two solutions merge (plane
+        perpendicular to the line of sight to the target centre -- the desired view itself, and
+        every pure rotation about the camera centre from it): 3e-8 rad instead of 1e-13. Why
+        the second: LM stops at a relative change of ``FLT_EPSILON``, which on noisy corners
+        leaves ~1e-8 in the pose -- enough for two evaluations of the same view whose corners
+        differ by rounding (the batched and the single-scene engines) to part by 1e-8. Why the fallback to ``SOLVEPNP_SQPNP``:
         at some such poses IPPE returns NaN (e.g. ``offset_pose(SE3.Trans(0, 0, -0.48),
         [10, 0, 0, 6, -4, 9])``).
         """
-        pts = np.ascontiguousarray(np.asarray(features.points, dtype=np.float64).reshape(-1, 2))
+        return self.pose_from_points(np.ascontiguousarray(np.asarray(features.points, dtype=np.float64).reshape(-1, 2)), notes)
+
+    def pose_from_points(self, pts: np.ndarray, notes: list[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`target_pose_rt` of the corners ``pts (4, 2)`` (C-contiguous float64);
+        ``notes`` None: the ambiguity check, a note only, is skipped (the batched engine)."""
+        R, t, rms, order, sols = self.opencv_pose(pts, notes, detail=True)
+        if notes is not None and len(order) > 1 and rms[order[1]] < self.AMBIGUITY_RATIO * rms[order[0]] + 1e-12 and np.all(np.isfinite(R)):
+            other, _ = cv2.Rodrigues(sols[int(order[1])][0])
+            gap = float(np.linalg.norm(theta_u(R.T @ other)))
+            if gap > 1e-6:  # where the two solutions merge they are the same pose: no ambiguity
+                notes.append(f"pbvs: IPPE ambiguity, reprojection RMS {rms[order[0]]:.3g} vs {rms[order[1]]:.3g}, poses {np.degrees(gap):.2f} deg apart")
+        (R,), (t,) = polish_poses(self.model, pts[None], R[None], t[None])
+        problem = self.pose_problems(R[None], t[None])[0]
+        if problem is not None:
+            raise ServoInputError(f"{self.name}: {problem}")
+        return R, t
+
+    def opencv_pose(self, pts: np.ndarray, notes: list[str] | None = None, detail: bool = False):
+        """OpenCV's part of :meth:`pose_from_points` (the batched engine calls it scene by scene):
+        IPPE (SQPNP fallback), the solution of smaller reprojection error, ``solvePnPRefineLM``;
+        ``(R, t)`` before the polish and the checks (:func:`polish_poses`, :meth:`pose_problems`);
+        ``detail``: also the RMS errors, their order and the solutions (the ambiguity note)."""
         if pts.shape != (4, 2):
             raise ServoInputError(f"{self.name} needs the 4 rectangle corners A, B, C, D, got {len(pts)} points")
         if not np.all(np.isfinite(pts)):
@@ -140,16 +164,17 @@ class PBVS(ServoLaw):
             pass  # keep the unrefined solution
         R, _ = cv2.Rodrigues(rvec)
         t = np.asarray(tvec, dtype=float).ravel()
-        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
-            raise ServoInputError(f"{self.name}: solvePnP returned a non-finite pose")
-        if np.any((self.model @ R.T + t)[:, 2] <= 0):
-            raise ServoInputError(f"{self.name}: the estimated pose puts a corner behind the camera")
-        if notes is not None and len(order) > 1 and rms[order[1]] < self.AMBIGUITY_RATIO * rms[order[0]] + 1e-12:
-            other, _ = cv2.Rodrigues(sols[int(order[1])][0])
-            gap = float(np.linalg.norm(theta_u(R.T @ other)))
-            if gap > 1e-6:  # where the two solutions merge they are the same pose: no ambiguity
-                notes.append(f"pbvs: IPPE ambiguity, reprojection RMS {rms[order[0]]:.3g} vs {rms[order[1]]:.3g}, poses {np.degrees(gap):.2f} deg apart")
-        return R, t
+        return (R, t, rms, order, sols) if detail else (R, t)
+
+    def pose_problems(self, R: np.ndarray, t: np.ndarray) -> list[str | None]:
+        """Why each pose ``R (k, 3, 3)``, ``t (k, 3)`` cannot be used (None: it can): non-finite,
+        or a corner behind the camera."""
+        finite = np.all(np.isfinite(R), axis=(1, 2)) & np.all(np.isfinite(t), axis=1)
+        z = np.matmul(self.model[None], np.swapaxes(np.where(finite[:, None, None], R, np.eye(3)), 1, 2))[..., 2] + np.where(finite, t[:, 2], 1.0)[:, None]
+        return [
+            None if f and np.all(zi > 0) else ("solvePnP returned a non-finite pose" if not f else "the estimated pose puts a corner behind the camera")
+            for f, zi in zip(finite, z)
+        ]
 
     def relative_pose(self, current: FeatureSet, desired: FeatureSet, notes: list[str] | None = None) -> SE3:
         """``c*T_c``: the current camera frame expressed in the desired camera frame."""
@@ -159,12 +184,8 @@ class PBVS(ServoLaw):
             self._desired_key = key
         Rd, td = self._desired_pose
         Rc, tc = self.target_pose_rt(current, notes)
-        R = Rd @ Rc.T  # c*R_c = c*R_t (cR_t)^T
-        t = td - R @ tc  # c*t_c = c*t_t - c*R_c ct_t
-        # Re-orthonormalise: SE3 checks orthonormality, and the product of two Rodrigues
-        # matrices is orthonormal only to rounding.
-        U, _, Vt = np.linalg.svd(R)
-        return SE3.Rt(U @ Vt, t, check=False)
+        R, t = relative_poses(Rd[None], td[None], Rc[None], tc[None])
+        return SE3.Rt(R[0], t[0], check=False)
 
     # -- the law ----------------------------------------------------------------------------
     def validate(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> None:
@@ -175,16 +196,92 @@ class PBVS(ServoLaw):
     def _command(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None, err: FeatureError, diag: StepDiagnostics) -> np.ndarray:
         T = self.relative_pose(current, desired, diag.notes)
         R, t = T.R, T.t
-        tu = theta_u(R)
-        v = -self.gain_translation * (R.T @ t)
-        w = -self.gain_rotation * tu
+        c = pbvs_commands(self, R[None], t[None])
         diag.errors["line_angle"] = diag.errors.get("angle", 0.0)
-        diag.errors["angle"] = float(np.linalg.norm(tu))
+        diag.errors["angle"] = float(c["angle"][0])
         diag.errors["translation_m"] = float(np.linalg.norm(t))
-        diag.parts.update({"v": v, "w": w, "cstar_t_c": t, "theta_u": tu})
+        diag.parts.update({"v": c["v"][0], "w": c["w"][0], "cstar_t_c": t, "theta_u": c["theta_u"][0]})
         diag.gain_rotation = self.gain_rotation
-        return np.concatenate([v, w])
+        return np.concatenate([c["v"][0], c["w"][0]])
 
     def is_converged(self, err: FeatureError, diag: StepDiagnostics) -> bool:
-        point = float(np.max(np.abs(err.points))) if err.points.size else 0.0
-        return diag.errors["angle"] < self.thresholds.angle and point < self.thresholds.point
+        return bool(pbvs_converged(self.thresholds, np.array([diag.errors["angle"]]), err.points[None])[0])
+
+
+def polish_poses(model: np.ndarray, pts: np.ndarray, R: np.ndarray, t: np.ndarray, iterations: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton polish, in float64, of the reprojection error ``sum |pts - pi(R X + t)|^2``
+    of ``k`` poses ``R (k, 3, 3)``, ``t (k, 3)`` of the planar ``model (n, 3)`` seen at ``pts
+    (k, n, 2)`` (normalized), the error ``solvePnPRefineLM`` minimises, to the precision of
+    float64 (see :meth:`PBVS.target_pose_rt`). The update is ``R <- exp([dw]_x) R``,
+    ``t <- t + dt`` (the rotation stays orthonormal); a step is kept if it does not raise the
+    cost by more than 1e-9 of it (its own rounding is ~1e-12), and a pose stops at the first
+    that does, or at a zero step. GN converges linearly here (~1e-3 a step on noisy corners:
+    from LM's 1e-7 to 1e-16 in 4-6 steps). Non-finite poses and poses with a corner behind the
+    camera are returned as they are."""
+    R, t = np.array(R, dtype=float), np.array(t, dtype=float)
+    k, n = pts.shape[:2]
+
+    def cost(R, t, pts):
+        q = np.matmul(model[None], np.swapaxes(R, 1, 2))  # R X, (k, n, 3)
+        P = q + t[:, None, :]
+        front = np.all(P[..., 2] > 0, axis=1)
+        Z = np.where(front[:, None], P[..., 2], 1.0)
+        r = P[..., :2] / Z[..., None] - pts
+        return np.where(front, (r * r).sum(axis=(1, 2)), np.inf), r, q, P, Z
+
+    c, r, q, P, Z = cost(R, t, pts)
+    go = np.isfinite(c) & (c > 0.0)
+    for _ in range(iterations):
+        i = np.flatnonzero(go)
+        if not len(i):
+            break
+        # d(x, y)/d(dt) = [[1/Z, 0, -x/Z], [0, 1/Z, -y/Z]]; d(R X)/d(dw) = -[R X]_x
+        x, y, iz = P[i, :, 0] / Z[i], P[i, :, 1] / Z[i], 1.0 / Z[i]
+        Jt = np.zeros((len(i), n, 2, 3))
+        Jt[:, :, 0, 0], Jt[:, :, 0, 2] = iz, -x * iz
+        Jt[:, :, 1, 1], Jt[:, :, 1, 2] = iz, -y * iz
+        qi = q[i]
+        Qx = np.zeros((len(i), n, 3, 3))  # -[q]_x
+        Qx[..., 0, 1], Qx[..., 0, 2], Qx[..., 1, 2] = qi[..., 2], -qi[..., 1], qi[..., 0]
+        Qx[..., 1, 0], Qx[..., 2, 0], Qx[..., 2, 1] = -qi[..., 2], qi[..., 1], -qi[..., 0]
+        J = np.concatenate([Jt, np.matmul(Jt, Qx)], axis=3).reshape(len(i), 2 * n, 6)
+        JT = np.swapaxes(J, 1, 2)
+        step = -np.linalg.solve(np.matmul(JT, J), np.matmul(JT, r[i].reshape(len(i), 2 * n, 1)))[..., 0]
+        R_new = np.matmul(rotation_exp(step[:, 3:]), R[i])
+        t_new = t[i] + step[:, :3]
+        c_new, r_new, q_new, P_new, Z_new = cost(R_new, t_new, pts[i])
+        # the cost is known to ~1e-12 relative only (the residuals cancel): a step that does not
+        # raise it beyond that is a step toward the fixed point, whose last digits are wanted
+        better = c_new <= c[i] * (1.0 + 1e-9)
+        a = i[better]
+        R[a], t[a], c[a], r[a], q[a], P[a], Z[a] = R_new[better], t_new[better], c_new[better], r_new[better], q_new[better], P_new[better], Z_new[better]
+        go[i[~better]] = False
+        go[a] = (c[a] > 0.0) & np.any(step[better] != 0.0, axis=1)
+    return R, t
+
+
+def relative_poses(Rd: np.ndarray, td: np.ndarray, Rc: np.ndarray, tc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``c*T_c = c*T_t (cT_t)^-1`` of ``k`` scenes from the target's pose in the desired
+    (``Rd (k, 3, 3)``, ``td (k, 3)``) and the current camera: ``(c*R_c (k, 3, 3), c*t_c (k, 3))``."""
+    R = np.matmul(Rd, np.swapaxes(Rc, 1, 2))  # c*R_c = c*R_t (cR_t)^T
+    t = td - np.matmul(R, tc[..., None])[..., 0]  # c*t_c = c*t_t - c*R_c ct_t
+    # Re-orthonormalise: SE3 checks orthonormality, and the product of two Rodrigues
+    # matrices is orthonormal only to rounding.
+    U, _, Vt = np.linalg.svd(R)
+    return np.matmul(U, Vt), t
+
+
+def pbvs_commands(law: PBVS, R: np.ndarray, t: np.ndarray) -> dict:
+    """The PBVS command of ``k`` scenes from ``c*R_c (k, 3, 3)``, ``c*t_c (k, 3)``:
+    ``v = -lambda_v c*R_c^T c*t_c``, ``w = -lambda_w theta u`` (Chaumette & Hutchinson 2006,
+    Part I; module docstring). Returns ``v``, ``w``, ``theta_u`` and ``angle`` (``|theta u|``)."""
+    tu = theta_u(R)
+    v = -law.gain_translation * np.matmul(np.swapaxes(R, 1, 2), t[..., None])[..., 0]
+    angle = np.sqrt(tu[:, 0] * tu[:, 0] + tu[:, 1] * tu[:, 1] + tu[:, 2] * tu[:, 2])
+    return dict(v=v, w=-law.gain_rotation * tu, theta_u=tu, angle=angle)
+
+
+def pbvs_converged(th: Thresholds, angle: np.ndarray, point_error: np.ndarray) -> np.ndarray:
+    """:meth:`PBVS.is_converged` of ``k`` scenes: ``|theta u|`` and every point's error ``(k, n, 2)``."""
+    big = np.max(np.abs(point_error.reshape(len(angle), -1)), axis=1, initial=0.0)
+    return (angle < th.angle) & (big < th.point)

@@ -30,6 +30,7 @@ import numpy as np
 from spatialmath import SE3
 
 from ..control import ClassicalIBVS, DepthEstimate, PartiallyDecoupledIBVS, ServoInputError, ServoLaw, TriangulationDepthEstimator, kernels
+from ..control.batched import batched_law
 from ..control.visibility import keep_in_view
 from ..features import FeatureSet
 from ..features.geometry import area_distances, directed_lines, line_angle_cs, polygon_line_directions, polygon_lines
@@ -43,7 +44,7 @@ from .sensors import border_px
 
 __all__ = ["BATCH_METHODS", "BatchResult", "run_batch", "se3_exp", "se3_matrices"]
 
-BATCH_METHODS = ("proposed", "ibvs")
+BATCH_METHODS = ("proposed", "ibvs", "2.5d", "pbvs")
 _EPS20 = 20 * np.finfo(float).eps  # spatialmath's iszerovec tolerance
 
 
@@ -175,7 +176,7 @@ class _BatchSensor:
         border margins ``(k,)`` and the loss reason per scene (None: seen)."""
         cam = self.camera
         R, t = T[:, :3, :3], T[:, :3, 3]
-        P = np.einsum("kci,kij->kcj", self.X[None] - t[:, None, :], R)  # R^T (X - t) per corner
+        P = np.matmul(self.X[None] - t[:, None, :], R)  # R^T (X - t) per corner, as RectangleTarget.corners_camera
         behind = np.any(P[..., 2] <= 0, axis=1)
         k = len(idx)
         n = self.X.shape[0]
@@ -216,6 +217,8 @@ def _law_inputs(law: ServoLaw):
         return "proposed"
     if isinstance(law, ClassicalIBVS):
         return "ibvs"
+    if batched_law(law, 0) is not None:  # the pose-based laws (control.batched)
+        return law.name
     raise ValueError(f"run_batch: no batched kernel for the {law.name!r} law; batched methods: {', '.join(BATCH_METHODS)}")
 
 
@@ -315,7 +318,7 @@ def run_batch(
     fov = None
     if kind == "proposed" and law.field_of_view is not None:
         fov = ([law.field_of_view.with_camera(c) for c in sensor.group_camera], sensor.group)
-    prm = law.kernel_params()
+    prm = law.kernel_params() if kind in ("proposed", "ibvs") else batched_law(law, N)  # the pose-based laws: their per-scene state
     active = None if active_step_mm is None else np.array(steps_mm).reshape(-1, 3) * 1e-3  # rows follow idx
     n_motions = 0 if active is None else 1
     for k in range(max_steps + n_motions):
@@ -405,19 +408,25 @@ def _servo(law, kind, prm, ar, areas, P, L, desired, Zp, Zl, Zlt, idx, out, fov=
         kernels.proposed_step_batch(P, directed_lines(L, D), Pd, Ldo, Ldcs, Sd, Zp, Zl, ar, prm, res, sw)
         r = kernels.PROPOSED.view(res)
         monitor = r.gain < law.gain_rotation
-    else:
+    elif kind == "ibvs":
         res = np.empty((k, kernels.IBVS.size))
-        kernels.ibvs_step_batch(P, Pd, Zp, *law.kernel_params(), res)
+        kernels.ibvs_step_batch(P, Pd, Zp, *prm, res)
         r = kernels.IBVS.view(res)
         monitor = np.zeros(k, bool)
-    status, conv, twist = r.status, r.converged.copy(), r.twist.copy()
+    if kind in ("proposed", "ibvs"):
+        status, conv, twist = r.status, r.converged.copy(), r.twist.copy()
+        reference = lambda s, cur, des, dep: law.reference_step(cur, des, dep)  # noqa: E731
+    else:  # the pose-based laws (control.batched: OpenCV scene by scene, the rest at once)
+        twist, conv, ok = prm.step(idx, P, Pd)
+        status, conv, monitor = np.where(ok, kernels.STATUS_OK, kernels.STATUS_ILL), conv.astype(float), np.zeros(k, bool)
+        reference = prm.reference  # the law's reference step with the scene's own state
     keep = np.ones(k, bool)
     for i in np.flatnonzero(status != kernels.STATUS_OK):  # the reference path, as a single step
         s = idx[i]
         cur = FeatureSet(points=P[i], lines=L[i], areas=areas, directions=D[i])
         des = FeatureSet(points=Pd[i], lines=Ld[i], areas=areas, directions=Dd[i])
         try:
-            r = law.reference_step(cur, des, DepthEstimate(Zp[i], Zl[i], Zlt[i]))
+            r = reference(s, cur, des, DepthEstimate(Zp[i], Zl[i], Zlt[i]))
         except ServoInputError as e:
             out.reason[s], keep[i] = stops.reason(stops.INPUT_ERROR, e), False
             continue
