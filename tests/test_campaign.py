@@ -382,15 +382,16 @@ def _same_rows(a, b):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_batch_engine_gives_the_trial_engines_rows(tmp_path, workers):
-    """Noise, calibration and hand-eye errors, a depth error factor, a method without a kernel
-    (2.5d, run trial by trial inside the batch) and units of 7 trials: the same rows."""
+    """Noise, calibration and hand-eye errors, a depth error factor, every method batched
+    (2.5d too: tests/test_batch_laws.py has the four laws on three envelopes) and units of 7
+    trials: the same rows."""
     sc = Scenario().model_copy(update={"servo": Scenario().servo.model_copy(update={"depth_scale": 1.1})})
     cfg = cp.CampaignConfig(
         trials=20, seed=5, mover="ideal", noise_px=0.4, focal_pct=(-3.0, 3.0), principal_point_px=5.0,
         hand_eye_mm=2.0, hand_eye_deg=0.5, scenario=sc,
     ).validate()  # fmt: skip
-    assert cp.batchable(cfg, "proposed") and cp.batchable(cfg, "ibvs") and not cp.batchable(cfg, "2.5d")
-    assert not cp.batchable(replace(cfg, mover="arm"), "proposed")
+    assert all(cp.batchable(cfg, m) for m in ("proposed", "ibvs", "2.5d", "pbvs"))
+    assert not cp.batchable(replace(cfg, mover="arm"), "proposed") and not cp.batchable(replace(cfg, features_only=False), "2.5d")
     ref = run_api(cfg, tmp_path / "trial")
     got = run_api(cfg, tmp_path / "batch", engine="batch", batch_size=7, workers=workers)
     _same_rows(ref, got)

@@ -67,6 +67,8 @@ def bench(
         ("IBVS step (4 points)", f"{res['ibvs_step_us']:.1f} us", join(vs(res["ibvs_step_us"], visp, visp_what, ratio=res.get("visp_ratio_ibvs")), f"NumPy/SVD reference {res['ibvs_step_us_reference']:.0f} us")),
         ("batched proposed step, N = 10,000", f"{res['batched_scene_step_us']:.2f} us / scene", vs(res["batched_scene_step_us"], visp, visp_what, " (throughput; target 10x)", res.get("visp_ratio_batched"))),
         ("batched IBVS step, N = 10,000", f"{res['batched_ibvs_scene_step_us']:.2f} us / scene", vs(res["batched_ibvs_scene_step_us"], visp, visp_what, ratio=res.get("visp_ratio_batched_ibvs"))),
+        *[(f"batched {name} step, N = 1,000", f"{res[key]:.2f} us / scene", f"{res[key] / res['batched_scene_step_us']:.0f}x the batched proposed step (OpenCV one call per scene)")
+          for name, key in (("2.5-D VS", "batched_hybrid_scene_step_us"), ("PBVS", "batched_pbvs_scene_step_us")) if res.get(key) is not None],
         ("vision, closed loop (track)", f"{res['vision_frame_ms']:.1f} ms / frame", f"full-frame extract {res['vision_full_frame_ms']:.1f} ms; targets 8 ms and 25 ms (issue 14)"),
         ("render 1626x1238", f"{res['render_frame_ms']:.1f} ms / frame", ""),
         ("MuJoCo world step (render + physics)", f"{res['mujoco_step_ms']:.1f} ms / step", f"render {res['mujoco_render_ms']:.1f} ms, physics {res['mujoco_physics_ms']:.1f} ms (step mode, images)"),

@@ -53,6 +53,8 @@ import numpy as np
 from spatialmath import SE3
 
 from ..control import (
+    PBVS,
+    HybridVS,
     ClassicalIBVS,
     DepthEstimate,
     PartiallyDecoupledIBVS,
@@ -60,6 +62,7 @@ from ..control import (
     TriangulationDepthEstimator,
     kernels,
 )
+from ..control.batched import BatchedHybrid, BatchedPBVS
 from ..features import FeatureSet
 from ..sim import Envelope, ExactSensor, IdealMover, RectangleTarget, run_loop
 from ..sim import campaign as cp
@@ -70,7 +73,7 @@ from ..sim.scenario import Scenario, WorldCfg, paper_desired_pose
 from ..vision import Camera
 from ..vision.extract import extract, track
 
-__all__ = ["KEYS", "measure", "machine", "law_steps", "batched_steps", "batched_scenes", "visp_scene", "vision_and_render", "feature_loops", "campaign_time", "campaign_rate", "cli_cold_start", "mujoco_steps", "block_time", "per_call", "law_calls", "batched_calls"]
+__all__ = ["KEYS", "measure", "machine", "law_steps", "batched_steps", "batched_scenes", "visp_scene", "vision_and_render", "feature_loops", "campaign_time", "campaign_rate", "cli_cold_start", "mujoco_steps", "block_time", "per_call", "law_calls", "batched_calls", "batched_pose_calls", "batched_pose_steps"]
 
 KEYS = (
     "proposed_step_us",
@@ -213,6 +216,25 @@ def batched_calls(n_scenes: int = 10_000) -> dict[str, Callable[[], object]]:
 def batched_steps(n_scenes: int = 10_000, repeats: int = 7) -> dict[str, float]:
     """The compiled batched laws on ``n_scenes`` distinct scenes, us per scene-step."""
     return {k: 1e6 * per_call(fn, 1, repeats) / n_scenes for k, fn in batched_calls(n_scenes).items()}
+
+
+def batched_pose_calls(n_scenes: int = 1_000) -> dict[str, Callable[[], object]]:
+    """The pose-based laws' batched steps (``control.batched``: 2.5-D VS, PBVS) on the first
+    ``n_scenes`` scenes of :func:`batched_scenes`: name -> one batch step. Their OpenCV calls
+    stay one per scene, so a scene costs tens of us: 1,000 scenes time them well. After the
+    first call (the warm-up) each scene holds its normal / desired pose, as in a run."""
+    args = batched_scenes(n_scenes)
+    P, Pd = args[0], args[2]
+    target = _scene()[0]
+    idx = np.arange(n_scenes)
+    hyb = BatchedHybrid(HybridVS(desired_distance=0.48), n_scenes)
+    pbvs = BatchedPBVS(PBVS(target.width, target.height), n_scenes)
+    return {"batched_hybrid_scene_step_us": lambda: hyb.step(idx, P, Pd), "batched_pbvs_scene_step_us": lambda: pbvs.step(idx, P, Pd)}
+
+
+def batched_pose_steps(n_scenes: int = 1_000, repeats: int = 5) -> dict[str, float]:
+    """:func:`batched_pose_calls`, us per scene-step (median of ``repeats`` batch steps after a warm-up)."""
+    return {k: 1e6 * per_call(fn, 1, repeats) / n_scenes for k, fn in batched_pose_calls(n_scenes).items()}
 
 
 def vision_and_render(frames: int = 12) -> dict[str, float]:
@@ -375,6 +397,8 @@ def measure(quick: bool = False, on_stage: Callable[[str], None] | None = None, 
         res.update(law_steps(calls=calls))
         res.update(batched_steps())
         res.update(visp_ibvs_step_us=None, visp_version=None, visp_note="no benchmarks/ folder (ViSP's harness is in a source checkout: sensiservo bench --benchmarks DIR)")
+    stage("batched pose-based laws (2.5-D VS, PBVS)")
+    res.update(batched_pose_steps(n_scenes=max(200, int(1000 * k))))
     stage("rendering and vision")
     res.update(vision_and_render(frames=max(4, int(12 * k))))
     stage("feature-level closed loops")

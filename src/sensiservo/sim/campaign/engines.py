@@ -40,8 +40,9 @@ def run_trial(cfg: CampaignConfig, t: Trial) -> list[dict]:
 
 
 def batchable(cfg: CampaignConfig, method: str) -> bool:
-    """Whether ``method`` of ``cfg`` runs on :func:`~sensiservo.sim.batch.run_batch` (feature
-    level, ideal mover, triangulation depth, a law with a compiled kernel); others run trial by trial."""
+    """Whether ``method`` of ``cfg`` runs on :func:`~sensiservo.sim.batch.run_batch`: every law
+    (:data:`~sensiservo.sim.batch.BATCH_METHODS`) at feature level with the ideal mover and the
+    triangulation depth; others (the arm, rendered images, the paper's depth) run trial by trial."""
 
     return cfg.features_only and cfg.mover == "ideal" and cfg.scenario.servo.depth != "paper" and method in BATCH_METHODS
 
