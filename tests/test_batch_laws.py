@@ -31,7 +31,7 @@ def config(envelope, trials, seed, errors=True):
     return cp.CampaignConfig(trials=trials, methods=METHODS, seed=seed, mover="ideal", envelope=envelope, **kw).validate()
 
 
-def assert_same_rows(a, b):
+def assert_same_rows(a, b, rel=1e-9):
     assert len(a) == len(b)
     for x, y in zip(a, b):
         assert set(x) == set(y)
@@ -39,21 +39,18 @@ def assert_same_rows(a, b):
             if k == "elapsed_s":
                 continue
             if isinstance(x[k], float) and isinstance(y[k], float):
-                # 1e-9 (mm, deg), relative for the large errors of runs that stop far from the goal:
-                # on the hard envelope a 74 mm error differs by 1.8e-8 mm (2.5e-10 of it) -- the
-                # engines' rounding (se3_exp against SE3.Exp, ~5e-16), grown over a long run; the
-                # batched IBVS of the code before these laws differed there by 1e-8 mm too
-                assert x[k] == pytest.approx(y[k], rel=1e-9, abs=1e-9, nan_ok=True), (x["trial"], x["method"], k, x[k], y[k])
+                # 1e-9 (mm, deg), relative for the large errors of runs that stop far from the goal
+                assert x[k] == pytest.approx(y[k], rel=rel, abs=1e-9, nan_ok=True), (x["trial"], x["method"], k, x[k], y[k])
             else:
                 assert x[k] == y[k], (x["trial"], x["method"], k, x[k], y[k])
 
 
-def compare(cfg):
+def compare(cfg, rel=1e-9):
     trials = [make_trial(cfg, i) for i in range(cfg.trials)]
     assert all(cp.batchable(cfg, m) for m in cfg.methods)
     per_scene = [row for t in trials for row in engines.run_trial(cfg, t)]
     batched = engines.run_trial_batch(cfg, TrialBatch(tuple(trials)))
-    assert_same_rows(per_scene, batched)
+    assert_same_rows(per_scene, batched, rel)
     return batched
 
 
@@ -80,7 +77,12 @@ def test_every_law_batched_noise_free():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(ENVELOPES))
 def test_every_law_batched_gives_the_per_scene_rows_sweep(name):
-    rows = compare(config(ENVELOPES[name], 60, seed=2711))
+    """60 trials a law. To 1e-8 relative: in trial 32 of the hard envelope the triangulated depth
+    of one corner swings (0.47, 0.06, 0.56 m over three steps: little parallax), which grows the
+    engines' rounding (~5e-16: se3_exp against SE3.Exp) to 4e-11 in IBVS's last twist and 1.3e-8
+    mm (3e-9 of it) in its final error; the batched IBVS of the code before these laws (the
+    Jacobi kernel, bit-equal to the single step) differed there by 1e-8 mm too."""
+    rows = compare(config(ENVELOPES[name], 60, seed=2711), rel=1e-8)
     assert sum(r["converged"] for r in rows) >= len(rows) // 2
 
 

@@ -137,14 +137,9 @@ class BatchedPBVS(_Batched):
     def _poses(self, pts: np.ndarray):
         """:meth:`PBVS.pose_from_points` of ``k`` views: ``(R, t, ok)``; OpenCV scene by scene,
         the polish and the checks at once (``ok`` False: the reference raises there)."""
-        law, k = self.law, len(pts)
-        R, t = np.tile(np.eye(3), (k, 1, 1)), np.tile([0.0, 0.0, 1.0], (k, 1))
-        ok = np.ones(k, bool)
-        for i in range(k):
-            try:
-                R[i], t[i] = law.opencv_pose(np.ascontiguousarray(pts[i]))
-            except ServoInputError:
-                ok[i] = False
+        law = self.law
+        R, t, problem, _ = law.opencv_poses(pts)
+        ok = np.array([p is None for p in problem], bool)
         r = np.flatnonzero(ok)
         R[r], t[r] = polish_poses(law.model, pts[r], R[r], t[r])
         ok[r[[p is not None for p in law.pose_problems(R[r], t[r])]]] = False

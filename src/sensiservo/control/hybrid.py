@@ -128,8 +128,12 @@ def refine_homographies(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iterati
         J[:, :n, 6:9] = -(u / w)[..., None] * P[i]
         J[:, n:, 3:6] = Pw
         J[:, n:, 6:9] = -(v / w)[..., None] * P[i]
-        # J has the scale of h in its null space; the minimum-norm step (lstsq's cutoff) ignores it.
-        step = np.matmul(np.linalg.pinv(J, rtol=max(2 * n, 9) * np.finfo(float).eps), -r[i][..., None])[..., 0]
+        # J has the scale of h in its null space (J h = 0: the transfer is homogeneous of degree
+        # 0 in h), so J^T r is orthogonal to h and the minimum-norm step solves
+        # (J^T J + h h^T) step = -J^T r: a 9x9 LU solve per homography instead of an SVD
+        JT = np.swapaxes(J, 1, 2)
+        hi = h[i]
+        step = np.linalg.solve(np.matmul(JT, J) + hi[:, :, None] * hi[:, None, :], -np.matmul(JT, r[i][..., None]))[..., 0]
         h_new = h[i] + step
         h_new /= np.linalg.norm(h_new, axis=1)[:, None]
         c_new, r_new = cost(h_new, P[i], dst[i])
@@ -170,9 +174,9 @@ def hybrid_commands(law: "HybridVS", P: np.ndarray, Pd: np.ndarray, ratio: np.nd
     ``Z / Z*`` of the reference point, ``n (k, 3)``, ``R (k, 3, 3) = cR_c*``) and the reference
     point ``P``, ``Pd (k, 2)`` (current, desired): ``w = -lambda_w theta u``, ``v = -L_v^-1
     (lambda_v e_v + L_vw w)`` (Malis et al. 1999; module docstring). Returns the arrays ``v``,
-    ``w``, ``v_error``, ``v_compensation``, ``e_v``, ``theta_u``, ``angle`` (``|theta u|``), ``L_v_sv`` (singular values)
-    and ``ok`` (False: L_v non-finite or of rank < 3; the reference raises through
-    :func:`pinv_checked` there)."""
+    ``w``, ``v_error``, ``v_compensation``, ``e_v``, ``theta_u``, ``angle`` (``|theta u|``)
+    and ``ok`` (False: a depth that is not finite and > 0, where L_v is not invertible; the
+    reference raises through :func:`pinv_checked` there)."""
     x, y, xs, ys = P[:, 0], P[:, 1], Pd[:, 0], Pd[:, 1]
     mstar = np.stack([xs, ys, np.ones(len(xs))], axis=1)
     Zstar = law.desired_distance / np.matmul(n[:, None, :], mstar[..., None])[:, 0, 0]
@@ -180,17 +184,18 @@ def hybrid_commands(law: "HybridVS", P: np.ndarray, Pd: np.ndarray, ratio: np.nd
     tu = theta_u(np.swapaxes(R, 1, 2))  # c*R_c = (cR_c*)^T
     w = -law.gain_rotation * tu
     e_v = np.stack([x - xs, y - ys, np.log(ratio)], axis=1)
-    L_v, L_vw = extended_interactions(x, y, Z)
-    finite = np.all(np.isfinite(L_v), axis=(1, 2))
-    U, sv, Vt = np.linalg.svd(np.where(finite[:, None, None], L_v, np.eye(3)))
-    tol = 1e-10 * sv[:, :1]  # pinv_checked's rule
-    ok = finite & np.all(sv > tol, axis=1)
-    inv_s = np.where(sv > tol, 1.0 / np.where(sv > tol, sv, 1.0), 0.0)
-    L_v_inv = np.matmul(np.swapaxes(Vt, 1, 2) * inv_s[:, None, :], np.swapaxes(U, 1, 2))
-    v_error = -np.matmul(L_v_inv, (law.gain_translation * e_v)[..., None])[..., 0]
-    v_comp = -np.matmul(L_v_inv, np.matmul(L_vw, w[..., None]))[..., 0]
+    _, L_vw = extended_interactions(x, y, Z)
+    ok = np.isfinite(Z) & (Z > 0) & np.isfinite(x) & np.isfinite(y)
+    # L_v = (1/Z) [[-1, 0, x], [0, -1, y], [0, 0, -1]] (extended_interaction) is invertible for
+    # every finite Z > 0: L_v^-1 = Z [[-1, 0, -x], [0, -1, -y], [0, 0, -1]], so -L_v^-1 a is
+    # Z (a_0 + x a_2, a_1 + y a_2, a_2)
+    def minus_inv(a):
+        return Z[:, None] * np.stack([a[:, 0] + x * a[:, 2], a[:, 1] + y * a[:, 2], a[:, 2]], axis=1)
+
+    v_error = minus_inv(law.gain_translation * e_v)
+    v_comp = minus_inv(np.matmul(L_vw, w[..., None])[..., 0])
     angle = np.sqrt(tu[:, 0] * tu[:, 0] + tu[:, 1] * tu[:, 1] + tu[:, 2] * tu[:, 2])
-    return dict(v=v_error + v_comp, w=w, v_error=v_error, v_compensation=v_comp, e_v=e_v, theta_u=tu, angle=angle, L_v_sv=sv, ok=ok)
+    return dict(v=v_error + v_comp, w=w, v_error=v_error, v_compensation=v_comp, e_v=e_v, theta_u=tu, angle=angle, ok=ok)
 
 
 def hybrid_converged(th: Thresholds, angle: np.ndarray, point_error: np.ndarray, log_depth: np.ndarray) -> np.ndarray:
@@ -372,19 +377,20 @@ class HybridVS(ServoLaw):
             _, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
         except cv2.error as e:
             raise ServoInputError(f"{self.name}: decomposeHomographyMat failed: {e}") from None
-        normals = [np.asarray(n, dtype=float).ravel() for n in ns]
-        if len(normals) and all(np.linalg.norm(n) > 0.5 for n in normals):
+        normals = np.asarray(ns, dtype=float).reshape(-1, 3)
+        norms = np.sqrt((normals * normals).sum(axis=1))
+        if len(normals) and np.all(norms > 0.5):
             keep = cv2.filterHomographyDecompByVisibleRefpoints(
                 Rs, ns, src.astype(np.float32).reshape(-1, 1, 2), dst.astype(np.float32).reshape(-1, 1, 2)
             )
             keep = [] if keep is None else [int(k) for k in np.asarray(keep).ravel()]
             if not keep:
                 raise ServoInputError(f"{self.name}: no homography decomposition puts the points in front of both cameras")
-            dots = [float(normals[k] @ prior) / np.linalg.norm(normals[k]) for k in keep]
+            dots = list((normals[keep] @ prior) / norms[keep])
             k = keep[int(np.argmax(dots))]
             R = np.asarray(Rs[k], dtype=float)
             t = np.asarray(ts[k], dtype=float).ravel()
-            n = normals[k] / np.linalg.norm(normals[k])
+            n = normals[k] / norms[k]
             if len(keep) == 1:
                 rule = "unique visible solution"
             else:
@@ -414,11 +420,13 @@ class HybridVS(ServoLaw):
         est = self.estimate(current, desired, diag.notes)
         i = self.reference_point
         c = hybrid_commands(self, current.points[i][None], desired.points[i][None], est.ratio[i : i + 1], est.n[None], est.R[None])
-        if not c["ok"][0]:  # non-finite or rank-deficient L_v: raise as the pseudo-inverse does
-            pinv_checked(extended_interaction(*current.points[i], float(est.ratio[i]) * self.desired_distance / float(est.n @ [*desired.points[i], 1.0]))[0], "L_v", need_rank=3)
-        v, w, tu, e_v, sv_v = c["v"][0], c["w"][0], c["theta_u"][0], c["e_v"][0], c["L_v_sv"][0]
+        Z = float(est.ratio[i]) * self.desired_distance / float(est.n @ [*desired.points[i], 1.0])
+        # L_v's report (and, for a depth that is not finite and > 0, its error) from the pseudo-inverse
+        diag.matrices["L_v"] = pinv_checked(extended_interaction(*current.points[i], Z)[0], "L_v", need_rank=3)[1]
+        if not c["ok"][0]:
+            raise ServoInputError(f"{self.name}: depth of the reference point {Z} is not finite and > 0")
+        v, w, tu, e_v = c["v"][0], c["w"][0], c["theta_u"][0], c["e_v"][0]
         sv = np.linalg.svd(est.H, compute_uv=False)
-        diag.matrices["L_v"] = MatrixReport(shape=(3, 3), rank=3, cond=float(sv_v[0] / sv_v[-1]))
         diag.matrices["H"] = MatrixReport(shape=(3, 3), rank=3, cond=float(sv[0] / sv[2]))
         base = dict(diag.errors)
         diag.errors.update(

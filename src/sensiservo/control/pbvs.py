@@ -91,12 +91,14 @@ class PBVS(ServoLaw):
         self._desired_pose: tuple[np.ndarray, np.ndarray] | None = None
 
     # -- pose estimation --------------------------------------------------------------------
-    def _rms(self, rvec: np.ndarray, tvec: np.ndarray, pts: np.ndarray) -> float:
-        R, _ = cv2.Rodrigues(rvec)
-        P = self.model @ R.T + np.asarray(tvec, dtype=float).ravel()
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = P[:, :2] / P[:, 2:3] - pts
-        return float(np.sqrt(np.mean(np.sum(r * r, axis=1)))) if np.all(P[:, 2] > 0) else np.inf
+    def rms_errors(self, rvecs: np.ndarray, tvecs: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Reprojection RMS (normalized units) of ``k`` poses (rotation vectors ``rvecs (k, 3)``,
+        ``tvecs (k, 3)``) against the corners ``pts (k, 4, 2)``; inf where a corner is behind."""
+        R = rotation_exp(rvecs)
+        P = np.matmul(self.model[None], np.swapaxes(R, 1, 2)) + tvecs[:, None, :]
+        front = np.all(P[..., 2] > 0, axis=1)
+        r = P[..., :2] / np.where(front[:, None], P[..., 2], 1.0)[..., None] - pts
+        return np.where(front, np.sqrt((r * r).sum(axis=2).mean(axis=1)), np.inf)
 
     def target_pose_rt(self, features: FeatureSet, notes: list[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(cR_t, ct_t)``: the target frame in the camera frame from the 4 corners.
@@ -115,11 +117,15 @@ class PBVS(ServoLaw):
         return self.pose_from_points(np.ascontiguousarray(np.asarray(features.points, dtype=np.float64).reshape(-1, 2)), notes)
 
     def pose_from_points(self, pts: np.ndarray, notes: list[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`target_pose_rt` of the corners ``pts (4, 2)`` (C-contiguous float64);
-        ``notes`` None: the ambiguity check, a note only, is skipped (the batched engine)."""
-        R, t, rms, order, sols = self.opencv_pose(pts, notes, detail=True)
-        if notes is not None and len(order) > 1 and rms[order[1]] < self.AMBIGUITY_RATIO * rms[order[0]] + 1e-12 and np.all(np.isfinite(R)):
-            other, _ = cv2.Rodrigues(sols[int(order[1])][0])
+        """:meth:`target_pose_rt` of the corners ``pts (4, 2)`` (C-contiguous float64): it is
+        :meth:`opencv_poses`, :func:`polish_poses` and :meth:`pose_problems` on one view."""
+        (R,), (t,), (problem,), (cands,) = self.opencv_poses(pts[None])
+        if problem is not None:
+            raise ServoInputError(problem)
+        sols, rms = cands
+        order = np.argsort(rms)
+        if notes is not None and len(order) > 1 and rms[order[1]] < self.AMBIGUITY_RATIO * rms[order[0]] + 1e-12:
+            other = rotation_exp(sols[order[1]][0][None])[0]
             gap = float(np.linalg.norm(theta_u(R.T @ other)))
             if gap > 1e-6:  # where the two solutions merge they are the same pose: no ambiguity
                 notes.append(f"pbvs: IPPE ambiguity, reprojection RMS {rms[order[0]]:.3g} vs {rms[order[1]]:.3g}, poses {np.degrees(gap):.2f} deg apart")
@@ -129,42 +135,64 @@ class PBVS(ServoLaw):
             raise ServoInputError(f"{self.name}: {problem}")
         return R, t
 
-    def opencv_pose(self, pts: np.ndarray, notes: list[str] | None = None, detail: bool = False):
-        """OpenCV's part of :meth:`pose_from_points` (the batched engine calls it scene by scene):
-        IPPE (SQPNP fallback), the solution of smaller reprojection error, ``solvePnPRefineLM``;
-        ``(R, t)`` before the polish and the checks (:func:`polish_poses`, :meth:`pose_problems`);
-        ``detail``: also the RMS errors, their order and the solutions (the ambiguity note)."""
-        if pts.shape != (4, 2):
-            raise ServoInputError(f"{self.name} needs the 4 rectangle corners A, B, C, D, got {len(pts)} points")
-        if not np.all(np.isfinite(pts)):
-            raise ServoInputError(f"{self.name}: non-finite image points")
+    def opencv_poses(self, pts: np.ndarray):
+        """OpenCV's part of :meth:`pose_from_points` for ``k`` views ``pts (k, 4, 2)`` (the batched
+        engine's, and the single step's with ``k = 1``): IPPE (SQPNP where it gives no finite
+        pose) scene by scene, the solution of smaller reprojection error (:meth:`rms_errors`, all
+        scenes at once), ``solvePnPRefineLM`` scene by scene, kept where it does not raise the
+        error. Returns ``(R (k, 3, 3), t (k, 3), problem, candidates)``: ``problem[i]`` the
+        :class:`ServoInputError` message of a view with no pose (its R, t are placeholders),
+        ``candidates[i]`` the view's ``(solutions, their RMS)``; before the polish and the
+        checks (:func:`polish_poses`, :meth:`pose_problems`)."""
+        k = len(pts)
         K = np.eye(3)
-        sols = []
-        try:
-            for flag in (cv2.SOLVEPNP_IPPE, cv2.SOLVEPNP_SQPNP):
-                n, rvecs, tvecs, _ = cv2.solvePnPGeneric(self.model, pts, K, None, flags=flag)
-                sols = [(np.asarray(r, float).reshape(3, 1), np.asarray(t, float).reshape(3, 1)) for r, t in zip(rvecs[:n], tvecs[:n])]
-                sols = [(r, t) for r, t in sols if np.all(np.isfinite(r)) and np.all(np.isfinite(t))]
-                if sols:
-                    break
-                if notes is not None:
-                    notes.append("pbvs: IPPE returned no finite pose; used SQPNP")
-        except cv2.error as e:
-            raise ServoInputError(f"{self.name}: solvePnP failed: {e}") from None
-        if not sols:
-            raise ServoInputError(f"{self.name}: solvePnP found no pose")
-        rms = np.array([self._rms(r, t, pts) for r, t in sols])
-        order = np.argsort(rms)
-        rvec, tvec = sols[int(order[0])]
-        try:
-            r2, t2 = cv2.solvePnPRefineLM(self.model, pts, K, None, rvec.copy(), tvec.copy())
-            if np.all(np.isfinite(r2)) and np.all(np.isfinite(t2)) and self._rms(r2, t2, pts) <= rms[order[0]]:
-                rvec, tvec = r2, t2
-        except cv2.error:
-            pass  # keep the unrefined solution
-        R, _ = cv2.Rodrigues(rvec)
-        t = np.asarray(tvec, dtype=float).ravel()
-        return (R, t, rms, order, sols) if detail else (R, t)
+        problem: list[str | None] = [None] * k
+        sols: list[list] = [[] for _ in range(k)]
+        for i in range(k):
+            p = pts[i]
+            if p.shape != (4, 2):
+                problem[i] = f"{self.name} needs the 4 rectangle corners A, B, C, D, got {len(p)} points"
+                continue
+            if not np.all(np.isfinite(p)):
+                problem[i] = f"{self.name}: non-finite image points"
+                continue
+            try:
+                for flag in (cv2.SOLVEPNP_IPPE, cv2.SOLVEPNP_SQPNP):
+                    n, rvecs, tvecs, _ = cv2.solvePnPGeneric(self.model, np.ascontiguousarray(p), K, None, flags=flag)
+                    cand = [(np.asarray(r, float).ravel(), np.asarray(t, float).ravel()) for r, t in zip(rvecs[:n], tvecs[:n])]
+                    sols[i] = [(r, t) for r, t in cand if np.all(np.isfinite(r)) and np.all(np.isfinite(t))]
+                    if sols[i]:
+                        break
+            except cv2.error as e:
+                problem[i] = f"{self.name}: solvePnP failed: {e}"
+                continue
+            if not sols[i]:
+                problem[i] = f"{self.name}: solvePnP found no pose"
+        rv, tv = np.zeros((k, 3)), np.tile([0.0, 0.0, 1.0], (k, 1))
+        owner = [i for i in range(k) for _ in sols[i]]
+        rms_all = self.rms_errors(np.array([r for c in sols for r, _ in c]).reshape(-1, 3), np.array([t for c in sols for _, t in c]).reshape(-1, 3), pts[owner])
+        rms: list[np.ndarray] = [np.zeros(0)] * k
+        at = 0
+        for i in range(k):
+            rms[i] = rms_all[at : at + len(sols[i])]
+            at += len(sols[i])
+            if sols[i]:
+                rv[i], tv[i] = sols[i][int(np.argsort(rms[i])[0])]
+        best = np.array([float(np.min(r)) if len(r) else np.inf for r in rms])
+        r2s, t2s, got = rv.copy(), tv.copy(), np.zeros(k, bool)
+        for i in range(k):
+            if problem[i] is not None:
+                continue
+            try:
+                r2, t2 = cv2.solvePnPRefineLM(self.model, np.ascontiguousarray(pts[i]), K, None, rv[i].reshape(3, 1).copy(), tv[i].reshape(3, 1).copy())
+            except cv2.error:
+                continue  # keep the unrefined solution
+            r2s[i], t2s[i] = np.asarray(r2, float).ravel(), np.asarray(t2, float).ravel()
+            got[i] = np.all(np.isfinite(r2s[i])) and np.all(np.isfinite(t2s[i]))
+        g = np.flatnonzero(got)
+        keep = g[self.rms_errors(r2s[g], t2s[g], pts[g]) <= best[g]]
+        rv[keep], tv[keep] = r2s[keep], t2s[keep]
+        return rotation_exp(rv), tv, problem, list(zip(sols, rms))
 
     def pose_problems(self, R: np.ndarray, t: np.ndarray) -> list[str | None]:
         """Why each pose ``R (k, 3, 3)``, ``t (k, 3)`` cannot be used (None: it can): non-finite,
