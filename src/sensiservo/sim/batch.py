@@ -17,9 +17,11 @@ loops over scenes. Scenes that stop drop
 out of the arrays. A scene whose step the kernel hands back (ill-conditioned matrix, bad
 depth) takes the reference law for that step, as a single step would.
 
-Supported: the ``proposed`` and ``ibvs`` laws (the ones with compiled kernels), the
-triangulation depth estimator (optionally scaled, as :class:`ScaledDepthEstimator`).
-Anything else raises ``ValueError`` and campaigns run those trials one by one.
+Supported: every law (:data:`BATCH_METHODS`) -- ``proposed`` and ``ibvs`` through their
+compiled kernels, ``2.5d`` and ``pbvs`` through :mod:`~sensiservo.control.batched` (OpenCV per
+scene, the rest batched, each scene with its own law state) -- and the triangulation depth
+estimator (optionally scaled, as :class:`ScaledDepthEstimator`). Anything else raises
+``ValueError`` and campaigns run those trials one by one.
 """
 
 from __future__ import annotations
