@@ -77,12 +77,14 @@ class BatchedHybrid(_Batched):
         ratio[~ok] = 1.0  # (the scenes handed back: a harmless value for the batched command)
         R, n = np.tile(np.eye(3), (k, 1, 1)), np.tile([0.0, 0.0, 1.0], (k, 1))
         held = np.zeros(k, bool)
+        s32, d32 = Pd.astype(np.float32)[:, :, None, :], P.astype(np.float32)[:, :, None, :]  # the visibility filter's input
+        prev_all = self.normal[idx]
         for i in np.flatnonzero(ok):  # OpenCV's decomposition and visibility filter, scene by scene
-            prev = self.normal[idx[i]]
-            have = bool(np.isfinite(prev[0]))
+            prev = prev_all[i]
+            have = prev[0] == prev[0]  # not NaN: the scene holds a normal
             try:
                 R[i], _, n[i], _, _, held[i] = law.decompose(
-                    H[i], Pd[i], P[i], prev if have else law.normal_prior, "previous step's normal" if have else "normal prior", None
+                    H[i], Pd[i], P[i], prev if have else law.normal_prior, "previous step's normal" if have else "normal prior", None, (s32[i], d32[i])
                 )
             except ServoInputError:
                 ok[i] = False

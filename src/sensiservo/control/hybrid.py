@@ -44,6 +44,7 @@ import numpy as np
 
 from ..features import FeatureError, FeatureSet
 from ..features.point import point_rows
+from . import kernels
 from .base import MatrixReport, ServoLaw, StepDiagnostics, pinv_checked
 from .depth import DepthEstimate
 from .errors import ServoInputError
@@ -83,12 +84,6 @@ def extended_interactions(x: np.ndarray, y: np.ndarray, Z: np.ndarray) -> tuple[
     return L_v, L_vw
 
 
-def _transfer(h: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(u, v, w)`` of the homographies ``h (k, 9)`` applied to the points ``P (k, n, 3)``."""
-    w = np.matmul(P, h[:, 6:9, None])[..., 0]
-    return np.matmul(P, h[:, 0:3, None])[..., 0] / w, np.matmul(P, h[:, 3:6, None])[..., 0] / w, w
-
-
 def refine_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iterations: int = 5) -> np.ndarray:
     """Gauss-Newton polish, in float64, of the transfer error ``sum |dst - H(src)|^2`` that
     ``cv2.findHomography`` minimises.
@@ -105,44 +100,12 @@ def refine_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iteration
 
 def refine_homographies(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iterations: int = 5) -> np.ndarray:
     """:func:`refine_homography` of ``k`` homographies ``H (k, 3, 3)`` from ``src``, ``dst (k,
-    n, 2)`` at once (the batched engine's 2.5-D VS), each with its own stopping rule."""
-    k, n = src.shape[:2]
-    P = np.concatenate([src, np.ones((k, n, 1))], axis=2)
-    h = H.reshape(k, 9) / np.linalg.norm(H.reshape(k, 9), axis=1)[:, None]
-
-    def cost(h, P, dst):
-        u, v, w = _transfer(h, P)
-        r = np.concatenate([u - dst[..., 0], v - dst[..., 1]], axis=1)
-        return np.where(np.any(w == 0, axis=1), np.inf, (r * r).sum(axis=1)), r
-
-    c, r = cost(h, P, dst)
-    go = np.isfinite(c) & (c != 0.0)
-    for _ in range(iterations):
-        i = np.flatnonzero(go)
-        if not len(i):
-            break
-        u, v, w = _transfer(h[i], P[i])
-        Pw = P[i] / w[..., None]
-        J = np.zeros((len(i), 2 * n, 9))
-        J[:, :n, 0:3] = Pw
-        J[:, :n, 6:9] = -(u / w)[..., None] * P[i]
-        J[:, n:, 3:6] = Pw
-        J[:, n:, 6:9] = -(v / w)[..., None] * P[i]
-        # J has the scale of h in its null space (J h = 0: the transfer is homogeneous of degree
-        # 0 in h), so J^T r is orthogonal to h and the minimum-norm step solves
-        # (J^T J + h h^T) step = -J^T r: a 9x9 LU solve per homography instead of an SVD
-        JT = np.swapaxes(J, 1, 2)
-        hi = h[i]
-        step = np.linalg.solve(np.matmul(JT, J) + hi[:, :, None] * hi[:, None, :], -np.matmul(JT, r[i][..., None]))[..., 0]
-        h_new = h[i] + step
-        h_new /= np.linalg.norm(h_new, axis=1)[:, None]
-        c_new, r_new = cost(h_new, P[i], dst[i])
-        better = c_new < c[i]
-        a = i[better]
-        h[a], c[a], r[a] = h_new[better], c_new[better], r_new[better]
-        go[i[~better]] = False
-        go[a] = c[a] != 0.0
-    return h.reshape(k, 3, 3)
+    n, 2)`` at once (the batched engine's 2.5-D VS), each with its own stopping rule: the
+    compiled ``kernels.refine_homographies_batch`` (Gauss-Newton, the minimum-norm step through
+    a Givens triangle: ``J`` has the scale of ``h`` in its null space)."""
+    out = np.empty((len(H), 3, 3))
+    kernels.refine_homographies_batch(np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(src, dtype=float), np.ascontiguousarray(dst, dtype=float), int(iterations), out)
+    return out
 
 
 def euclidean_homographies(H: np.ndarray, src: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
@@ -368,11 +331,12 @@ class HybridVS(ServoLaw):
             raise ServoInputError(f"{self.name}: no homography (degenerate, e.g. collinear, points)")
         return H
 
-    def decompose(self, H: np.ndarray, src: np.ndarray, dst: np.ndarray, prior: np.ndarray, prior_name: str, notes: list[str] | None):
+    def decompose(self, H: np.ndarray, src: np.ndarray, dst: np.ndarray, prior: np.ndarray, prior_name: str, notes: list[str] | None, points32=None):
         """The selected decomposition of the Euclidean ``H`` (see the class docstring):
         ``(R, t, n, candidates, rule, held)``; ``held``: ``n`` is the normal to hold for the
         next step (False in the near-rotation branch, which keeps the held one). ``notes``
-        None: no notes (the batched engine)."""
+        None: no notes (the batched engine). ``points32``: ``(src, dst)`` as the float32
+        ``(n, 1, 2)`` arrays the visibility filter takes (the batched engine converts all at once)."""
         try:
             _, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
         except cv2.error as e:
@@ -380,9 +344,8 @@ class HybridVS(ServoLaw):
         normals = np.asarray(ns, dtype=float).reshape(-1, 3)
         norms = np.sqrt((normals * normals).sum(axis=1))
         if len(normals) and np.all(norms > 0.5):
-            keep = cv2.filterHomographyDecompByVisibleRefpoints(
-                Rs, ns, src.astype(np.float32).reshape(-1, 1, 2), dst.astype(np.float32).reshape(-1, 1, 2)
-            )
+            s32, d32 = points32 if points32 is not None else (src.astype(np.float32).reshape(-1, 1, 2), dst.astype(np.float32).reshape(-1, 1, 2))
+            keep = cv2.filterHomographyDecompByVisibleRefpoints(Rs, ns, s32, d32)
             keep = [] if keep is None else [int(k) for k in np.asarray(keep).ravel()]
             if not keep:
                 raise ServoInputError(f"{self.name}: no homography decomposition puts the points in front of both cameras")

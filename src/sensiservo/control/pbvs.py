@@ -25,12 +25,15 @@ Frames (all right-handed, x right, y down, z forward for cameras):
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 from spatialmath import SE3
 
 from ..features import FeatureError, FeatureSet
 from ..features.target import TARGET_HEIGHT_M, TARGET_WIDTH_M
+from . import kernels
 from .base import ServoLaw, StepDiagnostics
 from .depth import DepthEstimate
 from .errors import ServoInputError
@@ -153,14 +156,14 @@ class PBVS(ServoLaw):
             if p.shape != (4, 2):
                 problem[i] = f"{self.name} needs the 4 rectangle corners A, B, C, D, got {len(p)} points"
                 continue
-            if not np.all(np.isfinite(p)):
+            if not math.isfinite(p.sum()):  # (a sum is finite iff every entry is: one call, not three)
                 problem[i] = f"{self.name}: non-finite image points"
                 continue
             try:
                 for flag in (cv2.SOLVEPNP_IPPE, cv2.SOLVEPNP_SQPNP):
                     n, rvecs, tvecs, _ = cv2.solvePnPGeneric(self.model, np.ascontiguousarray(p), K, None, flags=flag)
                     cand = [(np.asarray(r, float).ravel(), np.asarray(t, float).ravel()) for r, t in zip(rvecs[:n], tvecs[:n])]
-                    sols[i] = [(r, t) for r, t in cand if np.all(np.isfinite(r)) and np.all(np.isfinite(t))]
+                    sols[i] = [(r, t) for r, t in cand if math.isfinite(r.sum() + t.sum())]
                     if sols[i]:
                         break
             except cv2.error as e:
@@ -179,7 +182,7 @@ class PBVS(ServoLaw):
             if sols[i]:
                 rv[i], tv[i] = sols[i][int(np.argsort(rms[i])[0])]
         best = np.array([float(np.min(r)) if len(r) else np.inf for r in rms])
-        r2s, t2s, got = rv.copy(), tv.copy(), np.zeros(k, bool)
+        r2s, t2s = np.full((k, 3), np.nan), np.full((k, 3), np.nan)
         for i in range(k):
             if problem[i] is not None:
                 continue
@@ -188,7 +191,7 @@ class PBVS(ServoLaw):
             except cv2.error:
                 continue  # keep the unrefined solution
             r2s[i], t2s[i] = np.asarray(r2, float).ravel(), np.asarray(t2, float).ravel()
-            got[i] = np.all(np.isfinite(r2s[i])) and np.all(np.isfinite(t2s[i]))
+        got = np.isfinite(r2s).all(axis=1) & np.isfinite(t2s).all(axis=1) & np.array([p is None for p in problem], bool)
         g = np.flatnonzero(got)
         keep = g[self.rms_errors(r2s[g], t2s[g], pts[g]) <= best[g]]
         rv[keep], tv[keep] = r2s[keep], t2s[keep]
@@ -245,47 +248,14 @@ def polish_poses(model: np.ndarray, pts: np.ndarray, R: np.ndarray, t: np.ndarra
     cost by more than 1e-9 of it (its own rounding is ~1e-12), and a pose stops at the first
     that does, or at a zero step. GN converges linearly here (~1e-3 a step on noisy corners:
     from LM's 1e-7 to 1e-16 in 4-6 steps). Non-finite poses and poses with a corner behind the
-    camera are returned as they are."""
-    R, t = np.array(R, dtype=float), np.array(t, dtype=float)
-    k, n = pts.shape[:2]
-
-    def cost(R, t, pts):
-        q = np.matmul(model[None], np.swapaxes(R, 1, 2))  # R X, (k, n, 3)
-        P = q + t[:, None, :]
-        front = np.all(P[..., 2] > 0, axis=1)
-        Z = np.where(front[:, None], P[..., 2], 1.0)
-        r = P[..., :2] / Z[..., None] - pts
-        return np.where(front, (r * r).sum(axis=(1, 2)), np.inf), r, q, P, Z
-
-    c, r, q, P, Z = cost(R, t, pts)
-    go = np.isfinite(c) & (c > 0.0)
-    for _ in range(iterations):
-        i = np.flatnonzero(go)
-        if not len(i):
-            break
-        # d(x, y)/d(dt) = [[1/Z, 0, -x/Z], [0, 1/Z, -y/Z]]; d(R X)/d(dw) = -[R X]_x
-        x, y, iz = P[i, :, 0] / Z[i], P[i, :, 1] / Z[i], 1.0 / Z[i]
-        Jt = np.zeros((len(i), n, 2, 3))
-        Jt[:, :, 0, 0], Jt[:, :, 0, 2] = iz, -x * iz
-        Jt[:, :, 1, 1], Jt[:, :, 1, 2] = iz, -y * iz
-        qi = q[i]
-        Qx = np.zeros((len(i), n, 3, 3))  # -[q]_x
-        Qx[..., 0, 1], Qx[..., 0, 2], Qx[..., 1, 2] = qi[..., 2], -qi[..., 1], qi[..., 0]
-        Qx[..., 1, 0], Qx[..., 2, 0], Qx[..., 2, 1] = -qi[..., 2], qi[..., 1], -qi[..., 0]
-        J = np.concatenate([Jt, np.matmul(Jt, Qx)], axis=3).reshape(len(i), 2 * n, 6)
-        JT = np.swapaxes(J, 1, 2)
-        step = -np.linalg.solve(np.matmul(JT, J), np.matmul(JT, r[i].reshape(len(i), 2 * n, 1)))[..., 0]
-        R_new = np.matmul(rotation_exp(step[:, 3:]), R[i])
-        t_new = t[i] + step[:, :3]
-        c_new, r_new, q_new, P_new, Z_new = cost(R_new, t_new, pts[i])
-        # the cost is known to ~1e-12 relative only (the residuals cancel): a step that does not
-        # raise it beyond that is a step toward the fixed point, whose last digits are wanted
-        better = c_new <= c[i] * (1.0 + 1e-9)
-        a = i[better]
-        R[a], t[a], c[a], r[a], q[a], P[a], Z[a] = R_new[better], t_new[better], c_new[better], r_new[better], q_new[better], P_new[better], Z_new[better]
-        go[i[~better]] = False
-        go[a] = (c[a] > 0.0) & np.any(step[better] != 0.0, axis=1)
-    return R, t
+    camera are returned as they are. The compiled ``kernels.polish_poses_batch`` (each step's
+    least squares through a Givens triangle)."""
+    R_out, t_out = np.empty((len(R), 3, 3)), np.empty((len(R), 3))
+    kernels.polish_poses_batch(
+        np.ascontiguousarray(model, dtype=float), np.ascontiguousarray(pts, dtype=float), np.ascontiguousarray(R, dtype=float),
+        np.ascontiguousarray(t, dtype=float), int(iterations), R_out, t_out,
+    )  # fmt: skip
+    return R_out, t_out
 
 
 def relative_poses(Rd: np.ndarray, td: np.ndarray, Rc: np.ndarray, tc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

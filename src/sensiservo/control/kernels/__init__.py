@@ -37,7 +37,8 @@ holds each pair equal.
 from .jit import JIT, MAX_COND, STATUS_BAD_INPUT, STATUS_ILL, STATUS_OK, use_kernel
 from .laws import ibvs_step, ibvs_step_batch, proposed_step, proposed_step_batch
 from .layout import IBVS, PROPOSED, PROPOSED_PARAMS, Layout, ResultView
-from .linalg import _gram_solve, _limit, _wrap, solve3, sym_eig
+from .linalg import _givens_row, _gram_solve, _limit, _triangular_cond, _wrap, solve3, sym_eig
+from .poses import polish_poses_batch, refine_homographies_batch
 from .rows import _angle_mean, _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
 from .triangulation import T_INFORMATIVE, T_UNINFORMATIVE, _ray_line_depth, triangulation_update, triangulation_update_batch
 
@@ -53,6 +54,8 @@ __all__ = [
     "proposed_step_batch",
     "ibvs_step",
     "ibvs_step_batch",
+    "refine_homographies_batch",
+    "polish_poses_batch",
     "triangulation_update",
     "triangulation_update_batch",
     "MAX_COND",
