@@ -97,11 +97,10 @@ class PBVS(ServoLaw):
     def rms_errors(self, rvecs: np.ndarray, tvecs: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Reprojection RMS (normalized units) of ``k`` poses (rotation vectors ``rvecs (k, 3)``,
         ``tvecs (k, 3)``) against the corners ``pts (k, 4, 2)``; inf where a corner is behind."""
-        R = rotation_exp(rvecs)
-        P = np.matmul(self.model[None], np.swapaxes(R, 1, 2)) + tvecs[:, None, :]
-        front = np.all(P[..., 2] > 0, axis=1)
-        r = P[..., :2] / np.where(front[:, None], P[..., 2], 1.0)[..., None] - pts
-        return np.where(front, np.sqrt((r * r).sum(axis=2).mean(axis=1)), np.inf)
+        out = np.empty(len(rvecs))
+        kernels.reprojection_rms_batch(self.model, np.ascontiguousarray(pts, dtype=float), np.ascontiguousarray(rvecs, dtype=float).reshape(-1, 3),
+                                       np.ascontiguousarray(tvecs, dtype=float).reshape(-1, 3), out)  # fmt: skip
+        return out
 
     def target_pose_rt(self, features: FeatureSet, notes: list[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(cR_t, ct_t)``: the target frame in the camera frame from the 4 corners.

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import kernels
+
 __all__ = ["theta_u", "rotation_exp"]
 
 
@@ -37,15 +39,9 @@ def theta_u(R: np.ndarray) -> np.ndarray:
 
 def rotation_exp(w: np.ndarray) -> np.ndarray:
     """``exp([w]_x)`` of rotation vectors ``w (k, 3)`` (Rodrigues' formula), ``(k, 3, 3)``;
-    ``sin(th) / th`` and ``(1 - cos th) / th^2`` by their series below ``th = 1e-4``."""
-    w = np.asarray(w, dtype=float)
-    th2 = (w * w).sum(axis=1)
-    th = np.sqrt(th2)
-    small = th < 1e-4
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th2 / 6.0, np.sin(ths) / ths)
-    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / (ths * ths))
-    K = np.zeros((len(w), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * np.matmul(K, K)
+    ``sin(th) / th`` and ``(1 - cos th) / th^2`` by their series below ``th = 1e-4``. Compiled
+    (``kernels.rotation_exp_batch``): the pose polish uses the same formula."""
+    w = np.ascontiguousarray(w, dtype=float).reshape(-1, 3)
+    out = np.empty((len(w), 3, 3))
+    kernels.rotation_exp_batch(w, out)
+    return out

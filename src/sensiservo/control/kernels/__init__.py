@@ -38,7 +38,7 @@ from .jit import JIT, MAX_COND, STATUS_BAD_INPUT, STATUS_ILL, STATUS_OK, use_ker
 from .laws import ibvs_step, ibvs_step_batch, proposed_step, proposed_step_batch
 from .layout import IBVS, PROPOSED, PROPOSED_PARAMS, Layout, ResultView
 from .linalg import _givens_row, _gram_solve, _limit, _triangular_cond, _wrap, solve3, sym_eig
-from .poses import polish_poses_batch, refine_homographies_batch
+from .poses import polish_poses_batch, refine_homographies_batch, reprojection_rms_batch, rotation_exp_batch
 from .rows import _angle_mean, _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
 from .triangulation import T_INFORMATIVE, T_UNINFORMATIVE, _ray_line_depth, triangulation_update, triangulation_update_batch
 
@@ -56,6 +56,8 @@ __all__ = [
     "ibvs_step_batch",
     "refine_homographies_batch",
     "polish_poses_batch",
+    "reprojection_rms_batch",
+    "rotation_exp_batch",
     "triangulation_update",
     "triangulation_update_batch",
     "MAX_COND",

@@ -233,3 +233,26 @@ def polish_poses_batch(model, pts, R_in, t_in, iterations, R_out, t_out):
             t_out[s, a] = t[a]
             for b in range(3):
                 R_out[s, a, b] = R[a, b]
+
+
+@_jit
+def rotation_exp_batch(w, out):
+    """``out[s] = exp([w_s]_x)`` for rotation vectors ``w (k, 3)`` (:func:`_rotation_exp`)."""
+    E = np.empty((3, 3))
+    for s in range(w.shape[0]):
+        _rotation_exp(w[s, 0], w[s, 1], w[s, 2], E)
+        for a in range(3):
+            for b in range(3):
+                out[s, a, b] = E[a, b]
+
+
+@_jit
+def reprojection_rms_batch(model, pts, rvecs, tvecs, out):
+    """Reprojection RMS of the poses ``(exp([rvecs_s]_x), tvecs_s)`` against ``pts (k, n, 2)``
+    into ``out (k,)`` (inf where a corner is not in front): ``sqrt(cost / n)``."""
+    E = np.empty((3, 3))
+    t = np.empty(3)
+    for s in range(rvecs.shape[0]):
+        _rotation_exp(rvecs[s, 0], rvecs[s, 1], rvecs[s, 2], E)
+        t[0], t[1], t[2] = tvecs[s, 0], tvecs[s, 1], tvecs[s, 2]
+        out[s] = math.sqrt(_reprojection_cost(model, pts, s, E, t) / model.shape[0])
