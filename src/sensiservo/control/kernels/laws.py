@@ -13,7 +13,7 @@ from .layout import (
     K_DEROTATE, K_GAIN_V, K_GAIN_W, K_MAX_COND, K_PER_AXIS, K_UNDIRECTED, K_MAX_R, K_MAX_T, K_MONITOR, K_SIGN, K_T_ANGLE, K_T_AREA, K_T_POINT,
     P_COND, P_CONV, P_EANGLE, P_EAREA, P_EPOINT, P_ERHO, P_GAIN, P_NCAW, P_OUT, P_SCALE, P_STATUS, P_SW, P_TWIST, P_VCAP, P_VCAW, P_W,
 )
-from .linalg import _givens_row, _gram_solve, _limit, _limit6, _triangular_cond, solve3
+from .linalg import _clear_triangle, _finish_row, _givens_row, _gram_solve, _limit, _triangular_cond, solve3
 from .rows import _angle_error_cs, _circular_mean, _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
 
 
@@ -231,16 +231,8 @@ def proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, areas, prm, out, sw):
         if not ok:
             out[s, P_STATUS] = STATUS_BAD_INPUT
             continue
-        if e_angle < prm[K_T_ANGLE] and e_point < prm[K_T_POINT] and e_area < prm[K_T_AREA]:
-            out[s, P_CONV] = 1.0
-            out[s, P_SCALE] = 1.0
-            for i in range(6):
-                out[s, P_TWIST + i] = 0.0
-            continue
-        t0, t1, t2, t3, t4, t5, scale = _limit6(out[s, P_TWIST], out[s, P_TWIST + 1], out[s, P_TWIST + 2], out[s, P_TWIST + 3], out[s, P_TWIST + 4], out[s, P_TWIST + 5],
-                                                prm[K_MAX_T], prm[K_MAX_R], prm[K_PER_AXIS] != 0.0)
-        out[s, P_TWIST], out[s, P_TWIST + 1], out[s, P_TWIST + 2], out[s, P_TWIST + 3], out[s, P_TWIST + 4], out[s, P_TWIST + 5] = t0, t1, t2, t3, t4, t5
-        out[s, P_SCALE] = scale
+        conv = e_angle < prm[K_T_ANGLE] and e_point < prm[K_T_POINT] and e_area < prm[K_T_AREA]
+        _finish_row(out, s, P_TWIST, P_CONV, P_SCALE, conv, prm[K_MAX_T], prm[K_MAX_R], prm[K_PER_AXIS] != 0.0)
 
 
 @_jit
@@ -322,10 +314,7 @@ def ibvs_step_batch(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond,
     for s in range(P.shape[0]):
         for i in range(I_OUT):
             out[s, i] = 0.0
-        for p in range(6):
-            z[p] = 0.0
-            for q in range(6):
-                R[p, q] = 0.0
+        _clear_triangle(R, z)
         e_point = 0.0
         ok = True
         for i in range(P.shape[1]):
@@ -363,13 +352,4 @@ def ibvs_step_batch(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond,
         if not ok:
             out[s, I_STATUS] = STATUS_BAD_INPUT
             continue
-        if e_point < t_point:
-            out[s, I_CONV] = 1.0
-            out[s, I_SCALE] = 1.0
-            for i in range(6):
-                out[s, I_TWIST + i] = 0.0
-            continue
-        t0, t1, t2, t3, t4, t5, scale = _limit6(out[s, I_TWIST], out[s, I_TWIST + 1], out[s, I_TWIST + 2], out[s, I_TWIST + 3], out[s, I_TWIST + 4], out[s, I_TWIST + 5],
-                                                max_t, max_r, per_axis)
-        out[s, I_TWIST], out[s, I_TWIST + 1], out[s, I_TWIST + 2], out[s, I_TWIST + 3], out[s, I_TWIST + 4], out[s, I_TWIST + 5] = t0, t1, t2, t3, t4, t5
-        out[s, I_SCALE] = scale
+        _finish_row(out, s, I_TWIST, I_CONV, I_SCALE, e_point < t_point, max_t, max_r, per_axis)

@@ -128,6 +128,32 @@ def _givens_row(R, z, row, beta):
 
 
 @_jit
+def _clear_triangle(R, z):
+    """An empty least-squares triangle for :func:`_givens_row`: ``R = 0``, ``z = 0``."""
+    n = R.shape[0]
+    for p in range(n):
+        z[p] = 0.0
+        for q in range(n):
+            R[p, q] = 0.0
+
+
+@_jit
+def _finish_row(out, s, at, conv_at, scale_at, converged, max_t, max_r, per_axis):
+    """The end of a compiled step, as ``ServoLaw._finish``: scene ``s``'s twist (``out[s, at :
+    at + 6]``) is zero with scale 1 and the converged flag when ``converged``, else limited by
+    :func:`_limit6` with its scale."""
+    if converged:
+        out[s, conv_at] = 1.0
+        out[s, scale_at] = 1.0
+        for i in range(6):
+            out[s, at + i] = 0.0
+        return
+    t0, t1, t2, t3, t4, t5, scale = _limit6(out[s, at], out[s, at + 1], out[s, at + 2], out[s, at + 3], out[s, at + 4], out[s, at + 5], max_t, max_r, per_axis)
+    out[s, at], out[s, at + 1], out[s, at + 2], out[s, at + 3], out[s, at + 4], out[s, at + 5] = t0, t1, t2, t3, t4, t5
+    out[s, scale_at] = scale
+
+
+@_jit
 def _triangular_cond(R, Ri):
     """``|R|_F |R^-1|_F`` of an upper triangular ``R (n, n)``, with ``R^-1`` into ``Ri`` (upper
     triangular, by back substitution), or -1 for a zero pivot. It bounds the 2-norm condition

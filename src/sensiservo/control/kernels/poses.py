@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from .jit import _jit
-from .linalg import _givens_row
+from .linalg import _clear_triangle, _givens_row
 
 
 @_jit
@@ -77,10 +77,7 @@ def refine_homographies_batch(H, src, dst, iterations, out):
         for _ in range(iterations):
             if not (c < math.inf) or c == 0.0:
                 break
-            for p in range(9):
-                z[p] = 0.0
-                for q in range(9):
-                    R[p, q] = 0.0
+            _clear_triangle(R, z)
             for i in range(n):
                 x = src[s, i, 0]
                 y = src[s, i, 1]
@@ -185,10 +182,7 @@ def polish_poses_batch(model, pts, R_in, t_in, iterations, R_out, t_out):
         for _ in range(iterations):
             if not (c < math.inf) or c == 0.0:
                 break
-            for p in range(6):
-                z[p] = 0.0
-                for q in range(6):
-                    Rt[p, q] = 0.0
+            _clear_triangle(Rt, z)
             for i in range(n):
                 X0 = model[i, 0]
                 X1 = model[i, 1]
