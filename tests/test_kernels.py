@@ -225,8 +225,8 @@ def test_batch_is_bit_equal_to_single_steps(rng):
 
 
 def test_batched_ibvs_equals_the_svd_reference(rng):
-    """The batched IBVS kernel (Givens-built Cholesky factor of the normal equations, no
-    eigen-decomposition) against ``ClassicalIBVS``'s NumPy/SVD reference: the same twist to
+    """The batched IBVS kernel (the normal equations by Cholesky plus one correction from the
+    rows' residual, no eigen-decomposition) against ``ClassicalIBVS``'s NumPy/SVD reference: the same twist to
     1e-12 relative, its condition bound within [cond_2, 6 cond_2] of the SVD's, convergence and
     limits as the reference; points in a line (rank < 6) and bad depths handed back."""
     N = 200

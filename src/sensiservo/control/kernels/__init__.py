@@ -12,8 +12,8 @@ compiled by numba when it is installed:
   (:func:`solve3`: eigenvalues of the characteristic cubic for the condition number, the
   adjugate for the solve); the 6x6 one of a single IBVS step is diagonalised by cyclic
   Jacobi (:func:`sym_eig`, which gives the exact condition number its diagnostics report),
-  a batch's is solved through its Cholesky factor built by Givens rotations
-  (``_givens_row``, closed form, with a condition bound). A matrix whose condition exceeds ``max_cond`` (forming ``A^T A``
+  a batch's normal equations are solved in closed form (Cholesky, one correction from the
+  rows' residual, a condition bound: ``ibvs_step_batch``). A matrix whose condition exceeds ``max_cond`` (forming ``A^T A``
   squares it) is *not* solved here: the step reports ``STATUS_ILL`` and the caller takes the
   reference SVD path (``tests/test_kernels.py`` checks both paths agree where both apply);
 - one scene of a batch is computed by exactly the code of a single step (bit-for-bit,

@@ -13,7 +13,7 @@ from .layout import (
     K_DEROTATE, K_GAIN_V, K_GAIN_W, K_MAX_COND, K_PER_AXIS, K_UNDIRECTED, K_MAX_R, K_MAX_T, K_MONITOR, K_SIGN, K_T_ANGLE, K_T_AREA, K_T_POINT,
     P_COND, P_CONV, P_EANGLE, P_EAREA, P_EPOINT, P_ERHO, P_GAIN, P_NCAW, P_OUT, P_SCALE, P_STATUS, P_SW, P_TWIST, P_VCAP, P_VCAW, P_W,
 )
-from .linalg import _clear_triangle, _finish_row, _givens_row, _gram_solve, _limit, _triangular_cond, solve3
+from .linalg import _finish_row, _gram_solve, _limit, _triangular_cond, solve3
 from .rows import _angle_error_cs, _circular_mean, _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
 
 
@@ -295,58 +295,117 @@ def ibvs_step_batch(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond,
     (N, I_OUT)``): the twist of :func:`ibvs_step` (eq. 1 stacked, ``-diag(gains) L_x^+ (s -
     s*)``), without its iterative eigen-decomposition.
 
-    The normal equations ``L^T L x = L^T e`` are solved through their Cholesky factor ``R``
-    (upper triangular, ``R^T R = L^T L``), built row by row of ``L`` by Givens rotations
-    (:func:`_givens_row`) -- a finite, closed-form sequence of operations -- so ``L^T L`` is
-    never formed and the solve loses ``eps cond(L)``, not ``eps cond(L)^2``; then ``R x = Q^T e``
-    by back substitution. The condition test uses ``cond_F(R) = |R|_F |R^-1|_F``, an upper
-    bound of the 2-norm condition number of ``L`` (at most ``n = 6`` times it): a scene with
-    ``cond_F > max_cond`` (or a zero pivot: rank < 6) reports ``STATUS_ILL`` and the caller
-    takes the reference SVD path, as for the other kernels. The ``cond`` slot holds that bound
-    (the single step's is the exact 2-norm value). Same twist as ``ClassicalIBVS`` to ~1e-14
-    relative at ``cond ~ 100`` (``tests/test_kernels.py``). Every array is indexed through
-    the scene (no per-scene slice or call: see :func:`proposed_step_batch`).
+    The 6x6 normal equations ``L^T L x = L^T e`` are solved in closed form: their Cholesky factor
+    ``U``, ``U^-1`` by back substitution, ``x = U^-1 U^-T L^T e``, then one
+    correction from the rows' own residual, ``x += U^-1 U^-T L^T (e - L x)`` (the corrected
+    semi-normal equations, Bjorck 1987: the correction removes the ``eps cond(L)^2`` that
+    forming ``L^T L`` costs, for ``cond(L)`` well below ``1 / sqrt(eps)``). The condition test
+    uses ``cond_F(U) = |U|_F |U^-1|_F`` (:func:`_triangular_cond`), an upper bound of the 2-norm
+    condition number of ``L`` (at most ``n = 6`` times it): a scene with ``cond_F > max_cond``
+    (or a pivot that is not > 0: rank < 6) reports ``STATUS_ILL`` and the caller takes the
+    reference SVD path, as for the other kernels. The ``cond`` slot holds that bound (the
+    single step's is the exact 2-norm value). Same twist as ``ClassicalIBVS``'s SVD reference
+    to ~2e-14 relative (``tests/test_kernels.py``). Every array is indexed through the scene
+    (no per-scene slice: see :func:`proposed_step_batch`).
     """
-    R = np.empty((6, 6))
-    z = np.empty(6)
-    row = np.empty(6)
-    Ri = np.empty((6, 6))
+    # (the helpers' loops -- _point_rows, _clear_triangle, _cholesky, the solves -- are written
+    # out here: handing an array to a compiled function costs two atomic reference-count
+    # updates a call, which made this kernel 30 % slower than the proposed one)
+    n = P.shape[1]
+    G = np.empty((6, 6))
+    U = np.empty((6, 6))
+    Ui = np.empty((6, 6))
+    b = np.empty(6)
+    x6 = np.empty(6)
+    y6 = np.empty(6)
+    r = np.empty((2, 6))
+    e = np.empty(2)
     for s in range(P.shape[0]):
         for i in range(I_OUT):
             out[s, i] = 0.0
-        _clear_triangle(R, z)
+        for p in range(6):
+            b[p] = 0.0
+            for q in range(6):
+                G[p, q] = 0.0
         e_point = 0.0
         ok = True
-        for i in range(P.shape[1]):
-            x = P[s, i, 0]
-            y = P[s, i, 1]
-            zz = Zp[s, i]
-            if not (zz > 0.0 and zz < math.inf):
+        for i in range(n):
+            z = Zp[s, i]
+            if not (z > 0.0 and z < math.inf):
                 ok = False
                 break
-            iz = 1.0 / zz
-            ex = x - Pd[s, i, 0]
-            ey = y - Pd[s, i, 1]
-            e_point = max(e_point, abs(ex), abs(ey))
-            # the two rows of eq. (1) (``_point_rows``), rotated into R one after the other
-            row[0], row[1], row[2], row[3], row[4], row[5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
-            _givens_row(R, z, row, ex)
-            row[0], row[1], row[2], row[3], row[4], row[5] = 0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x
-            _givens_row(R, z, row, ey)
+            x = P[s, i, 0]
+            y = P[s, i, 1]
+            iz = 1.0 / z
+            e[0] = x - Pd[s, i, 0]
+            e[1] = y - Pd[s, i, 1]
+            e_point = max(e_point, abs(e[0]), abs(e[1]))
+            # the rows of eq. (1), as _point_rows writes them
+            r[0, 0], r[0, 1], r[0, 2], r[0, 3], r[0, 4], r[0, 5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
+            r[1, 0], r[1, 1], r[1, 2], r[1, 3], r[1, 4], r[1, 5] = 0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x
+            for h in range(2):
+                for p in range(6):
+                    b[p] += r[h, p] * e[h]
+                    for q in range(p, 6):
+                        G[p, q] += r[h, p] * r[h, q]
         if not ok:
             out[s, I_STATUS] = STATUS_BAD_INPUT
             continue
         out[s, I_EPOINT] = e_point
-        cond = _triangular_cond(R, Ri)
+        # G = U^T U (Cholesky); a pivot that is not > 0: rank < 6
+        for j in range(6):
+            d = G[j, j]
+            for k in range(j):
+                d -= U[k, j] * U[k, j]
+            if not d > 0.0:
+                ok = False
+                break
+            U[j, j] = math.sqrt(d)
+            inv = 1.0 / U[j, j]
+            for q in range(j + 1, 6):
+                a = G[j, q]
+                for k in range(j):
+                    a -= U[k, j] * U[k, q]
+                U[j, q] = a * inv
+            for q in range(j):
+                U[j, q] = 0.0
+        cond = _triangular_cond(U, Ui) if ok else -1.0
         if not (cond > 0.0 and cond <= max_cond):
             out[s, I_STATUS] = STATUS_ILL
             continue
         out[s, I_COND] = cond
-        for p in range(5, -1, -1):  # R x = z: x = R^-1 z (Ri is R^-1, upper triangular)
-            acc = 0.0
-            for q in range(p, 6):
-                acc += Ri[p, q] * z[q]
-            v = -gains[p] * acc
+        # x = U^-1 U^-T b, then the correction x += U^-1 U^-T L^T (e - L x)
+        for it in range(2):
+            for p in range(6):
+                acc = 0.0
+                for q in range(p + 1):
+                    acc += Ui[q, p] * b[q]
+                y6[p] = acc
+            for p in range(6):
+                acc = 0.0
+                for q in range(p, 6):
+                    acc += Ui[p, q] * y6[q]
+                x6[p] = acc if it == 0 else x6[p] + acc
+            if it == 1:
+                break
+            for p in range(6):
+                b[p] = 0.0
+            for i in range(n):
+                x = P[s, i, 0]
+                y = P[s, i, 1]
+                iz = 1.0 / Zp[s, i]
+                r[0, 0], r[0, 1], r[0, 2], r[0, 3], r[0, 4], r[0, 5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
+                r[1, 0], r[1, 1], r[1, 2], r[1, 3], r[1, 4], r[1, 5] = 0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x
+                e[0] = x - Pd[s, i, 0]
+                e[1] = y - Pd[s, i, 1]
+                for h in range(2):
+                    res = e[h]
+                    for p in range(6):
+                        res -= r[h, p] * x6[p]
+                    for p in range(6):
+                        b[p] += r[h, p] * res
+        for p in range(6):
+            v = -gains[p] * x6[p]
             ok = ok and abs(v) < math.inf
             out[s, I_TWIST + p] = v
         if not ok:

@@ -114,8 +114,9 @@ def _givens_row(R, z, row, beta):
             continue
         d = R[j, j]
         rho = math.sqrt(d * d + a * a)
-        c = d / rho
-        s = a / rho
+        inv = 1.0 / rho  # (one division, not two: most of a rotation's cost)
+        c = d * inv
+        s = a * inv
         R[j, j] = rho
         for k in range(j + 1, n):
             rk = R[j, k]
@@ -164,15 +165,16 @@ def _triangular_cond(R, Ri):
     for j in range(n):
         if R[j, j] == 0.0:
             return -1.0
+    for j in range(n):
+        Ri[j, j] = 1.0 / R[j, j]  # the diagonal of R^-1: the only divisions
     for j in range(n - 1, -1, -1):  # column j of R^-1
-        for i in range(n):
+        for i in range(j + 1, n):
             Ri[i, j] = 0.0
-        Ri[j, j] = 1.0 / R[j, j]
         for i in range(j - 1, -1, -1):
             acc = 0.0
             for k in range(i + 1, j + 1):
                 acc += R[i, k] * Ri[k, j]
-            Ri[i, j] = -acc / R[i, i]
+            Ri[i, j] = -acc * Ri[i, i]
         for i in range(j + 1):
             nr += R[i, j] * R[i, j]
             ni += Ri[i, j] * Ri[i, j]
