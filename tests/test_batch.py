@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from spatialmath import SE3
 
-from sensiservo.control import ClassicalIBVS, PartiallyDecoupledIBVS, ScaledDepthEstimator, ServoLaw, TriangulationDepthEstimator
+from sensiservo.control import PBVS, ClassicalIBVS, HybridVS, PartiallyDecoupledIBVS, ScaledDepthEstimator, ServoLaw, TriangulationDepthEstimator
 from sensiservo.sim import Guard, RectangleTarget, offset_pose
 from sensiservo.sim.envelope import Envelope
 from sensiservo.sim.batch import run_batch, se3_exp
@@ -74,6 +74,10 @@ def test_batch_equals_single_loop_with_noise_calibration_hand_eye_and_depth_scal
     he[0] = None
     compare(PartiallyDecoupledIBVS(), T0s, noise=0.5, believed=believed, he=he, scale=1.15)
     compare(ClassicalIBVS(), T0s, noise=0.5, believed=believed, he=he, scale=0.9)
+    # the pose-based laws (control.batched): no depth used, their own state per scene; 2.5-D
+    # VS's decomposition near its double solution turns rounding into ~1e-12 of a twist
+    compare(HybridVS(desired_distance=0.48), T0s, noise=0.5, believed=believed, he=he, tol=1e-10)
+    compare(PBVS(TARGET.width, TARGET.height), T0s, noise=0.5, believed=believed, he=he)
 
 
 def test_batch_stop_reasons(rng):
