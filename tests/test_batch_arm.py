@@ -146,7 +146,7 @@ ENVELOPES = {
 def _compare_rows(n, envelope, joint_step_deg, seed):
     base = CampaignConfig().scenario
     sc = base.model_copy(update={"robot": base.robot.model_copy(update={"max_joint_step_deg": joint_step_deg})})
-    cfg = CampaignConfig(trials=n, seed=seed, methods=("proposed", "ibvs"), mover="arm", envelope=envelope, noise_px=0.2,
+    cfg = CampaignConfig(trials=n, seed=seed, methods=("proposed", "ibvs", "2.5d", "pbvs"), mover="arm", envelope=envelope, noise_px=0.2,
                          hand_eye_mm=1.0, hand_eye_deg=0.3, focal_pct=(-2.0, 2.0), scenario=sc)  # fmt: skip
     trials = [make_trial(cfg, i) for i in range(n)]
     rows = run_trial_batch(cfg, TrialBatch(tuple(trials)))
@@ -169,7 +169,7 @@ def _compare_rows(n, envelope, joint_step_deg, seed):
 @pytest.mark.parametrize("name", list(ENVELOPES))
 def test_batched_arm_campaign_rows_equal_the_reference_arm(name):
     """The batched engine with the compiled arm writes the rows of the per-trial engine with the
-    reference arm (roboticstoolbox's LM): steps, stop reason, end-effector error."""
+    reference arm (roboticstoolbox's LM), all four laws: steps, stop reason, end-effector error."""
     _compare_rows(8, ENVELOPES[name], 30.0, seed=3)
 
 

@@ -13,7 +13,7 @@ from .layout import (
     K_DEROTATE, K_GAIN_V, K_GAIN_W, K_MAX_COND, K_PER_AXIS, K_UNDIRECTED, K_MAX_R, K_MAX_T, K_MONITOR, K_SIGN, K_T_ANGLE, K_T_AREA, K_T_POINT,
     P_COND, P_CONV, P_EANGLE, P_EAREA, P_EPOINT, P_ERHO, P_GAIN, P_NCAW, P_OUT, P_SCALE, P_STATUS, P_SW, P_TWIST, P_VCAP, P_VCAW, P_W,
 )
-from .linalg import _gram_solve, _limit, _limit6, solve3
+from .linalg import _finish_row, _gram_solve, _limit, _triangular_cond, solve3
 from .rows import _angle_error_cs, _circular_mean, _distance_row, _line_error, _lw_row, _point_rotation_rates, _point_rows, _xv_transpose
 
 
@@ -231,16 +231,8 @@ def proposed_step_batch(P, L, Pd, Ld, Ldcs, Sd, Zp, Zl, areas, prm, out, sw):
         if not ok:
             out[s, P_STATUS] = STATUS_BAD_INPUT
             continue
-        if e_angle < prm[K_T_ANGLE] and e_point < prm[K_T_POINT] and e_area < prm[K_T_AREA]:
-            out[s, P_CONV] = 1.0
-            out[s, P_SCALE] = 1.0
-            for i in range(6):
-                out[s, P_TWIST + i] = 0.0
-            continue
-        t0, t1, t2, t3, t4, t5, scale = _limit6(out[s, P_TWIST], out[s, P_TWIST + 1], out[s, P_TWIST + 2], out[s, P_TWIST + 3], out[s, P_TWIST + 4], out[s, P_TWIST + 5],
-                                                prm[K_MAX_T], prm[K_MAX_R], prm[K_PER_AXIS] != 0.0)
-        out[s, P_TWIST], out[s, P_TWIST + 1], out[s, P_TWIST + 2], out[s, P_TWIST + 3], out[s, P_TWIST + 4], out[s, P_TWIST + 5] = t0, t1, t2, t3, t4, t5
-        out[s, P_SCALE] = scale
+        conv = e_angle < prm[K_T_ANGLE] and e_point < prm[K_T_POINT] and e_area < prm[K_T_AREA]
+        _finish_row(out, s, P_TWIST, P_CONV, P_SCALE, conv, prm[K_MAX_T], prm[K_MAX_R], prm[K_PER_AXIS] != 0.0)
 
 
 @_jit
@@ -299,6 +291,124 @@ def ibvs_step(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond, out):
 
 @_jit
 def ibvs_step_batch(P, Pd, Zp, gains, max_t, max_r, per_axis, t_point, max_cond, out):
-    """:func:`ibvs_step` for scenes ``s = 0..N-1`` (``P``, ``Pd (N, n, 2)``, ``Zp (N, n)``)."""
+    """Classical IBVS for scenes ``s = 0..N-1`` (``P``, ``Pd (N, n, 2)``, ``Zp (N, n)``, ``out
+    (N, I_OUT)``): the twist of :func:`ibvs_step` (eq. 1 stacked, ``-diag(gains) L_x^+ (s -
+    s*)``), without its iterative eigen-decomposition.
+
+    The 6x6 normal equations ``L^T L x = L^T e`` are solved in closed form: their Cholesky factor
+    ``U``, ``U^-1`` by back substitution, ``x = U^-1 U^-T L^T e``, then one
+    correction from the rows' own residual, ``x += U^-1 U^-T L^T (e - L x)`` (the corrected
+    semi-normal equations, Bjorck 1987: the correction removes the ``eps cond(L)^2`` that
+    forming ``L^T L`` costs, for ``cond(L)`` well below ``1 / sqrt(eps)``). The condition test
+    uses ``cond_F(U) = |U|_F |U^-1|_F`` (:func:`_triangular_cond`), an upper bound of the 2-norm
+    condition number of ``L`` (at most ``n = 6`` times it): a scene with ``cond_F > max_cond``
+    (or a pivot that is not > 0: rank < 6) reports ``STATUS_ILL`` and the caller takes the
+    reference SVD path, as for the other kernels. The ``cond`` slot holds that bound (the
+    single step's is the exact 2-norm value). Same twist as ``ClassicalIBVS``'s SVD reference
+    to ~2e-14 relative (``tests/test_kernels.py``). Every array is indexed through the scene
+    (no per-scene slice: see :func:`proposed_step_batch`).
+    """
+    # (the helpers' loops -- _point_rows, _clear_triangle, _cholesky, the solves -- are written
+    # out here: handing an array to a compiled function costs two atomic reference-count
+    # updates a call, which made this kernel 30 % slower than the proposed one)
+    n = P.shape[1]
+    G = np.empty((6, 6))
+    U = np.empty((6, 6))
+    Ui = np.empty((6, 6))
+    b = np.empty(6)
+    x6 = np.empty(6)
+    y6 = np.empty(6)
+    r = np.empty((2, 6))
+    e = np.empty(2)
     for s in range(P.shape[0]):
-        ibvs_step(P[s], Pd[s], Zp[s], gains, max_t, max_r, per_axis, t_point, max_cond, out[s])
+        for i in range(I_OUT):
+            out[s, i] = 0.0
+        for p in range(6):
+            b[p] = 0.0
+            for q in range(6):
+                G[p, q] = 0.0
+        e_point = 0.0
+        ok = True
+        for i in range(n):
+            z = Zp[s, i]
+            if not (z > 0.0 and z < math.inf):
+                ok = False
+                break
+            x = P[s, i, 0]
+            y = P[s, i, 1]
+            iz = 1.0 / z
+            e[0] = x - Pd[s, i, 0]
+            e[1] = y - Pd[s, i, 1]
+            e_point = max(e_point, abs(e[0]), abs(e[1]))
+            # the rows of eq. (1), as _point_rows writes them
+            r[0, 0], r[0, 1], r[0, 2], r[0, 3], r[0, 4], r[0, 5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
+            r[1, 0], r[1, 1], r[1, 2], r[1, 3], r[1, 4], r[1, 5] = 0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x
+            for h in range(2):
+                for p in range(6):
+                    b[p] += r[h, p] * e[h]
+                    for q in range(p, 6):
+                        G[p, q] += r[h, p] * r[h, q]
+        if not ok:
+            out[s, I_STATUS] = STATUS_BAD_INPUT
+            continue
+        out[s, I_EPOINT] = e_point
+        # G = U^T U (Cholesky); a pivot that is not > 0: rank < 6
+        for j in range(6):
+            d = G[j, j]
+            for k in range(j):
+                d -= U[k, j] * U[k, j]
+            if not d > 0.0:
+                ok = False
+                break
+            U[j, j] = math.sqrt(d)
+            inv = 1.0 / U[j, j]
+            for q in range(j + 1, 6):
+                a = G[j, q]
+                for k in range(j):
+                    a -= U[k, j] * U[k, q]
+                U[j, q] = a * inv
+            for q in range(j):
+                U[j, q] = 0.0
+        cond = _triangular_cond(U, Ui) if ok else -1.0
+        if not (cond > 0.0 and cond <= max_cond):
+            out[s, I_STATUS] = STATUS_ILL
+            continue
+        out[s, I_COND] = cond
+        # x = U^-1 U^-T b, then the correction x += U^-1 U^-T L^T (e - L x)
+        for it in range(2):
+            for p in range(6):
+                acc = 0.0
+                for q in range(p + 1):
+                    acc += Ui[q, p] * b[q]
+                y6[p] = acc
+            for p in range(6):
+                acc = 0.0
+                for q in range(p, 6):
+                    acc += Ui[p, q] * y6[q]
+                x6[p] = acc if it == 0 else x6[p] + acc
+            if it == 1:
+                break
+            for p in range(6):
+                b[p] = 0.0
+            for i in range(n):
+                x = P[s, i, 0]
+                y = P[s, i, 1]
+                iz = 1.0 / Zp[s, i]
+                r[0, 0], r[0, 1], r[0, 2], r[0, 3], r[0, 4], r[0, 5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
+                r[1, 0], r[1, 1], r[1, 2], r[1, 3], r[1, 4], r[1, 5] = 0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x
+                e[0] = x - Pd[s, i, 0]
+                e[1] = y - Pd[s, i, 1]
+                for h in range(2):
+                    res = e[h]
+                    for p in range(6):
+                        res -= r[h, p] * x6[p]
+                    for p in range(6):
+                        b[p] += r[h, p] * res
+        for p in range(6):
+            v = -gains[p] * x6[p]
+            ok = ok and abs(v) < math.inf
+            out[s, I_TWIST + p] = v
+        if not ok:
+            out[s, I_STATUS] = STATUS_BAD_INPUT
+            continue
+        _finish_row(out, s, I_TWIST, I_CONV, I_SCALE, e_point < t_point, max_t, max_r, per_axis)

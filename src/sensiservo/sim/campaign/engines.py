@@ -41,9 +41,10 @@ def run_trial(cfg: CampaignConfig, t: Trial) -> list[dict]:
 
 
 def batchable(cfg: CampaignConfig, method: str) -> bool:
-    """Whether ``method`` of ``cfg`` runs on :func:`~sensiservo.sim.batch.run_batch` (feature
-    level, either mover of the kinematic world, triangulation depth, a law with a compiled
-    kernel); others run trial by trial."""
+    """Whether ``method`` of ``cfg`` runs on :func:`~sensiservo.sim.batch.run_batch`: every law
+    (:data:`~sensiservo.sim.batch.BATCH_METHODS`) at feature level with either mover of the
+    kinematic world and the triangulation depth; others (rendered images, the MuJoCo world, the
+    paper's depth) run trial by trial."""
 
     sc = cfg.scenario
     return cfg.features_only and cfg.mover in ("ideal", "arm") and sc.world.kind != "mujoco" and sc.servo.depth != "paper" and method in BATCH_METHODS
