@@ -20,7 +20,7 @@ Laws: ``proposed`` (default preset: directed lines, de-rotation, the field-of-vi
 ``proposed-nofov`` (the same without the field-of-view rule), ``proposed-paper`` (the paper's
 preset), ``ibvs``, ``2.5d``, ``pbvs``. Each row: converged / n with the Wilson 95 % interval
 (the campaign statistics' function), runs that lost a corner, ``input_error`` stops, median
-steps of the converged runs (the active step not counted). The proposed law and IBVS run on the
+steps of the converged runs (the active step not counted). Every law runs on the
 batched engine with either mover (``sim.batch.run_batch``; the arm: ``sim.batch_movers.BatchArmMover``),
 the same rows as ``run_loop`` (tests/test_batch.py, tests/test_batch_arm.py).
 """
@@ -47,7 +47,7 @@ from sensiservo.sim.scene import offset_pose
 from sensiservo.sim.sensors import ExactSensor
 
 VARIANTS = ("proposed", "proposed-nofov", "proposed-paper", "ibvs", "2.5d", "pbvs")
-BATCHED = ("proposed", "proposed-nofov", "proposed-paper", "ibvs")  # run on sim.batch.run_batch (the same rows as run_loop)
+BATCHED = VARIANTS  # all on sim.batch.run_batch (the same rows as run_loop: tests/test_batch_laws.py, tests/test_batch_arm.py)
 WIDE = Envelope(lateral_mm=250.0, back_mm=(0.0, 800.0), rotation_deg=40.0, margin_px=20.0)
 NORMAL = Envelope()
 
