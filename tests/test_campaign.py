@@ -181,7 +181,7 @@ def test_a_method_that_raises_is_recorded_and_the_campaign_goes_on(tmp_path, mon
         return real(method, sc, **kw)
 
     monkeypatch.setattr(engines, "run_method", flaky)
-    rows = run_api(cfg, tmp_path / "c")
+    rows = run_api(cfg, tmp_path / "c", engine="trial")  # the per-trial engine's recording (run_method)
     assert len(rows) == 6 * 3
     bad = [r for r in rows if r["status"] != "ok"]
     assert [(r["trial"], r["method"]) for r in bad] == [(2, "ibvs")]

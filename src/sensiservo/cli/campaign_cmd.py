@@ -36,7 +36,7 @@ def campaign(
     study: str | None = typer.Option(None, help="study preset: noise | calibration | depth (a campaign per level, in sub-folders) | rotation (a convergence-domain map)"),
     grid: str | None = typer.Option(None, help="rotation study: ROLLS:TILTS:RETREATS, comma-separated levels in deg, deg, mm (default 0,30,60,90,120,150,180:0,10,20,30:0,200,400)"),
     workers: int | None = typer.Option(None, help="local worker processes (default: all cores; 1 runs in this process)"),
-    engine: str = typer.Option("trial", help="trial: one trial at a time | batch: units of --batch-size trials on the batched engine (feature level, ideal mover, proposed/ibvs; others run trial by trial); same rows"),
+    engine: str | None = typer.Option(None, help="batch: units of --batch-size trials, the batchable methods (feature level, ideal mover, proposed/ibvs) on the batched engine, the others trial by trial inside the unit (the default at feature level) | trial: one trial per unit (the default with --images); same rows"),
     batch_size: int = typer.Option(1000, help="trials per unit of the batch engine"),
     scheduler: str | None = typer.Option(None, help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (instead of local workers)"),
     connect_timeout: float = typer.Option(10.0, help="seconds to wait for the Dask scheduler to answer"),
@@ -68,7 +68,7 @@ def campaign(
         _fail("--resume needs --out (the folder of the campaign to continue)")
     if workers is not None and workers < 1:
         _fail(f"--workers must be >= 1, got {workers}")
-    if engine not in cp.ENGINES:
+    if engine is not None and engine not in cp.ENGINES:
         _fail(f"--engine must be one of {', '.join(cp.ENGINES)}, got {engine!r}")
     n_workers = workers or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     out = out or Path("sensiservo-out") / datetime.now().strftime("campaign-%Y%m%d-%H%M%S")

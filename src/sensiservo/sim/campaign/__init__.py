@@ -23,7 +23,7 @@ trial and method, so the same campaign gives the same file on any backend (excep
 
 from .backends import MAX_SOLO_CRASHES, check_scheduler, execute
 from .config import CampaignConfig, CampaignError
-from .engines import ENGINES, batchable, run_trial, run_trial_batch, run_unit
+from .engines import ENGINES, batchable, default_engine, run_trial, run_trial_batch, run_unit
 from .grid import DomainGrid
 from .results import (
     CONFIG_FILE,
@@ -57,6 +57,7 @@ __all__ = [
     "TrialBatch",
     "batchable",
     "ENGINES",
+    "default_engine",
     "MAX_SOLO_CRASHES",
     "failed_rows",
     "open_campaign",

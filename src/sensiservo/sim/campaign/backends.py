@@ -9,6 +9,12 @@ to ``results.csv`` as each finishes.
   recorded as failed;
 - a Dask distributed cluster (``scheduler="tcp://host:port"``); Dask re-runs the tasks of a
   dead worker itself, and a task it gives up on (``KilledWorker``) is recorded as failed.
+
+Every backend is handed units of work (:class:`Unit`) -- the indices of one trial (the trial engine) or of a
+:class:`~.trials.TrialBatch` (the batch engine) -- and the process that runs a unit draws its
+trials (:func:`~.trials.make_trial` costs about as much as a batched trial: on the client it
+would be the bottleneck of a large campaign). At most a fixed number of units is in flight
+(2 per pool worker, 4 per Dask thread), so the client's memory does not grow with the campaign.
 """
 
 from __future__ import annotations
@@ -21,17 +27,18 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 
 from .config import CampaignConfig, CampaignError
-from .engines import ENGINES, run_unit
+from .engines import ENGINES, default_engine, run_unit
 from .results import RESULTS_FILE, write_rows
 from .rows import error_text, failed_rows
 from .trials import Trial, TrialBatch, make_trial
 
-__all__ = ["Runner", "OnTrial", "execute", "check_scheduler", "MAX_SOLO_CRASHES"]
+__all__ = ["Runner", "OnTrial", "Unit", "execute", "check_scheduler", "MAX_SOLO_CRASHES"]
 
 MAX_SOLO_CRASHES = 2  # a trial that kills its worker this many times when run alone is recorded as failed
 Runner = Callable[[CampaignConfig, "Trial | TrialBatch"], list[dict]]  # run_unit, or a stand-in (tests)
@@ -48,26 +55,50 @@ def _init_worker(cfg: CampaignConfig, runner: Runner) -> None:
     _WORKER = (cfg, runner)
 
 
-def _pool_task(t: Trial) -> tuple[list[dict], int]:
+@dataclass(frozen=True)
+class Unit:
+    """What a backend hands a process: the indices of one trial (``batched`` False) or of a
+    :class:`~.trials.TrialBatch`. Small to send; the trials are drawn where the unit runs."""
+
+    indices: tuple[int, ...]
+    batched: bool
+
+    @property
+    def index(self) -> int:
+        return self.indices[0]
+
+    def trials(self, cfg: CampaignConfig) -> "Trial | TrialBatch":
+        if self.batched:
+            return TrialBatch(tuple(make_trial(cfg, i) for i in self.indices))
+        (i,) = self.indices
+        return make_trial(cfg, i)
+
+
+def _work(cfg: CampaignConfig, u: Unit, runner: Runner) -> tuple["Trial | TrialBatch", list[dict], int]:
+    """Run one unit: (its trials, their rows, this process's pid)."""
+    t = u.trials(cfg)
+    return t, runner(cfg, t), os.getpid()
+
+
+def _pool_task(u: Unit) -> tuple["Trial | TrialBatch", list[dict], int]:
     cfg, runner = _WORKER
-    return runner(cfg, t), os.getpid()
+    return _work(cfg, u, runner)
 
 
-def _dask_task(cfg: CampaignConfig, t: Trial, runner: Runner) -> tuple[list[dict], int]:
-
+def _dask_task(cfg: CampaignConfig, u: Unit, runner: Runner) -> tuple["Trial | TrialBatch", list[dict], int]:
     cv2.setNumThreads(1)  # per process, idempotent; Dask workers have no initializer of ours
-    return runner(cfg, t), os.getpid()
+    return _work(cfg, u, runner)
 
 
 OnTrial = Callable[[Trial, list[dict], int], None]  # (trial, rows, pid of the process that ran it)
 
 
-def _run_serial(cfg: CampaignConfig, trials: Iterable[Trial], on_trial: OnTrial, runner: Runner) -> None:
-
+def _run_serial(cfg: CampaignConfig, units: Iterable[Unit], on_trial: OnTrial, runner: Runner) -> None:
     n = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        for t in trials:
+        for u in units:
+            t = u.trials(cfg)
             try:
                 rows = runner(cfg, t)
             except Exception as e:  # as the other backends do with a task that raises
@@ -77,37 +108,36 @@ def _run_serial(cfg: CampaignConfig, trials: Iterable[Trial], on_trial: OnTrial,
         cv2.setNumThreads(n)
 
 
-def _run_pool(cfg: CampaignConfig, trials: Iterable[Trial], workers: int, on_trial: OnTrial, runner: Runner) -> None:
-
+def _run_pool(cfg: CampaignConfig, units: Iterable[Unit], workers: int, on_trial: OnTrial, runner: Runner) -> None:
     ctx = mp.get_context("forkserver")  # no fork of a threaded parent (rich's refresh thread)
     ctx.set_forkserver_preload(["sensiservo.sim.campaign"])
-    source = iter(trials)
-    solo: deque[Trial] = deque()  # suspects of a crash: run one at a time, so a crash is attributable
+    source = iter(units)
+    solo: deque[Unit] = deque()  # suspects of a crash: run one at a time, so a crash is attributable
     crashes: dict[int, int] = {}
     exhausted = False
     while True:
         pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(cfg, runner))
         inflight: dict = {}
-        broken: list[Trial] = []
-        unsent: list[Trial] = []  # could not be submitted: the pool broke first (not their fault)
+        broken: list[Unit] = []
+        unsent: list[Unit] = []  # could not be submitted: the pool broke first (not their fault)
         try:
             while True:
                 while True:  # top up: 2 per worker keeps every worker busy
                     if solo:
                         if inflight:
                             break
-                        t = solo.popleft()
+                        u = solo.popleft()
                     elif len(inflight) < 2 * workers and not exhausted:
-                        t = next(source, None)
-                        if t is None:
+                        u = next(source, None)
+                        if u is None:
                             exhausted = True
                             break
                     else:
                         break
                     try:
-                        inflight[pool.submit(_pool_task, t)] = t
+                        inflight[pool.submit(_pool_task, u)] = u
                     except BrokenProcessPool:  # a worker died since the last wait: rebuild
-                        unsent.append(t)
+                        unsent.append(u)
                         break
                 if unsent:
                     broken += inflight.values()
@@ -116,13 +146,14 @@ def _run_pool(cfg: CampaignConfig, trials: Iterable[Trial], workers: int, on_tri
                     return
                 done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                 for f in done:
-                    t = inflight.pop(f)
+                    u = inflight.pop(f)
                     try:
-                        rows, pid = f.result()
+                        t, rows, pid = f.result()
                     except BrokenProcessPool:
-                        broken.append(t)
+                        broken.append(u)
                         continue
                     except Exception as e:  # e.g. a result that cannot be unpickled
+                        t = u.trials(cfg)
                         rows, pid = failed_rows(cfg, t, error_text(e)), -1
                     on_trial(t, rows, pid)
                 if broken:
@@ -132,13 +163,14 @@ def _run_pool(cfg: CampaignConfig, trials: Iterable[Trial], workers: int, on_tri
             pool.shutdown(wait=not (broken or unsent), cancel_futures=True)
         solo.extendleft(reversed(unsent))  # re-run them first, without counting a crash against them
         alone = len(broken) == 1 and not unsent  # it was the only trial in flight: the crash is its own
-        for t in sorted(broken, key=lambda t: t.index, reverse=True):
+        for u in sorted(broken, key=lambda u: u.index, reverse=True):
             if alone:
-                crashes[t.index] = crashes.get(t.index, 0) + 1
-                if crashes[t.index] >= MAX_SOLO_CRASHES:
-                    on_trial(t, failed_rows(cfg, t, f"WorkerDied: the worker process died {crashes[t.index]} times running this trial alone"), -1)
+                crashes[u.index] = crashes.get(u.index, 0) + 1
+                if crashes[u.index] >= MAX_SOLO_CRASHES:
+                    t = u.trials(cfg)
+                    on_trial(t, failed_rows(cfg, t, f"WorkerDied: the worker process died {crashes[u.index]} times running this {'unit' if u.batched else 'trial'} alone"), -1)
                     continue
-            solo.appendleft(t)
+            solo.appendleft(u)
 
 
 def _connect(address: str, connect_timeout: float = 10.0, workers_timeout: float = 60.0):
@@ -173,46 +205,45 @@ def check_scheduler(address: str, connect_timeout: float = 10.0) -> int:
         client.close()
 
 
-def _run_dask(cfg: CampaignConfig, trials: Iterable[Trial], address: str, on_trial: OnTrial, runner: Runner, connect_timeout: float = 10.0) -> None:
+def _run_dask(cfg: CampaignConfig, units: Iterable[Unit], address: str, on_trial: OnTrial, runner: Runner, connect_timeout: float = 10.0) -> None:
     from distributed import as_completed  # Dask: only for a cluster
 
     client = _connect(address, connect_timeout)
     try:
+        # a bounded window of futures (4 units per worker thread): the client never holds the
+        # campaign, only what is in flight; each finished unit is written and released at once
         window = max(8, 4 * sum(client.nthreads().values()))
-        source, pending = iter(trials), {}
+        source, pending = iter(units), {}
         ac = as_completed(loop=client.loop)  # (not the default client: we set none)
 
         def submit() -> None:
-            t = next(source, None)
-            if t is not None:
-                f = client.submit(_dask_task, cfg, t, runner, pure=False)
-                pending[f.key] = t
+            u = next(source, None)
+            if u is not None:
+                f = client.submit(_dask_task, cfg, u, runner, pure=False)
+                pending[f.key] = u
                 ac.add(f)
 
         for _ in range(window):
             submit()
         for f in ac:
-            t = pending.pop(f.key)
+            u = pending.pop(f.key)
             try:
-                rows, pid = f.result()
+                t, rows, pid = f.result()
             except Exception as e:  # KilledWorker (a worker died on it too often), lost connection, ...
+                t = u.trials(cfg)
                 rows, pid = failed_rows(cfg, t, error_text(e)), -1
             f.release()
+            del f  # (as_completed yields it; nothing else may keep the result alive)
             on_trial(t, rows, pid)
             submit()
     finally:
         client.close()
 
 
-def _chunks(trials: Iterable[Trial], size: int) -> Iterable[TrialBatch]:
-    buf: list[Trial] = []
-    for t in trials:
-        buf.append(t)
-        if len(buf) == size:
-            yield TrialBatch(tuple(buf))
-            buf = []
-    if buf:
-        yield TrialBatch(tuple(buf))
+def _units(todo: list[int], size: int, batched: bool) -> Iterable[Unit]:
+    if not batched:
+        return (Unit((i,), False) for i in todo)
+    return (Unit(tuple(todo[k : k + size]), True) for k in range(0, len(todo), size))
 
 
 def execute(
@@ -224,7 +255,7 @@ def execute(
     on_trial: OnTrial | None = None,
     runner: Runner | None = None,
     connect_timeout: float = 10.0,
-    engine: str = "trial",
+    engine: str | None = None,
     batch_size: int = 1000,
 ) -> None:
     """Run the trials ``todo`` and append their rows to ``out/results.csv`` as each finishes.
@@ -234,24 +265,24 @@ def execute(
     as it is pickled by reference; default :func:`run_unit`). ``connect_timeout`` (s): to reach
     the Dask scheduler.
 
-    ``engine``: ``"trial"`` runs trial by trial; ``"batch"`` hands the backend units of
+    ``engine``: ``"trial"`` runs trial by trial; ``"batch"`` (the default at feature level,
+    :func:`~.engines.default_engine`) hands the backend units of
     ``batch_size`` trials, whose batchable methods (:func:`~.engines.batchable`) run on the batched
     engine (``sim.batch``) -- same rows, many times faster; a unit is then written (and lost
     on a crash) as a whole. With local workers the units are made small enough to keep every
     worker busy."""
     if workers < 1:
         raise CampaignError(f"--workers must be >= 1, got {workers}")
+    engine = engine or default_engine(cfg)
     if engine not in ENGINES:
         raise CampaignError(f"--engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if batch_size < 1:
         raise CampaignError(f"--batch-size must be >= 1, got {batch_size}")
     runner = runner or run_unit
     csv_path = Path(out) / RESULTS_FILE
-    todo = list(todo)
-    trials: Iterable = (make_trial(cfg, i) for i in todo)
-    if engine == "batch":
-        n_par = 1 if (workers == 1 and not scheduler) else 2 * workers if not scheduler else 8
-        trials = _chunks(trials, max(1, min(batch_size, -(-len(todo) // n_par))))
+    todo = [int(i) for i in todo]
+    n_par = 1 if (workers == 1 and not scheduler) else 2 * workers if not scheduler else 8
+    units = _units(todo, max(1, min(batch_size, -(-len(todo) // n_par))), engine == "batch")
     per_trial = len(cfg.methods)
     with csv_path.open("a", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
@@ -268,9 +299,9 @@ def execute(
                 on_trial(t, rows, pid)
 
         if scheduler:
-            _run_dask(cfg, trials, scheduler, record, runner, connect_timeout)
+            _run_dask(cfg, units, scheduler, record, runner, connect_timeout)
         elif workers == 1:
-            _run_serial(cfg, trials, record, runner)
+            _run_serial(cfg, units, record, runner)
         else:
-            _run_pool(cfg, trials, workers, record, runner)
+            _run_pool(cfg, units, workers, record, runner)
 

@@ -14,9 +14,16 @@ from .config import CampaignConfig
 from .rows import base_row, error_text, summary_row
 from .trials import Trial, TrialBatch, trial_scenario
 
-__all__ = ["ENGINES", "run_trial", "run_trial_batch", "run_unit", "batchable"]
+__all__ = ["ENGINES", "default_engine", "run_trial", "run_trial_batch", "run_unit", "batchable"]
 
 ENGINES = ("trial", "batch")
+
+
+def default_engine(cfg: CampaignConfig) -> str:
+    """``"batch"`` for a feature-level campaign (either mover: what is not batchable runs trial
+    by trial inside the unit, the same rows), ``"trial"`` for rendered images (a unit of many
+    image-level trials would only lose more work on a crash and report progress later)."""
+    return "batch" if cfg.features_only else "trial"
 
 
 def _method_row(t: Trial, m: str, sc, cfg: CampaignConfig) -> dict:

@@ -7,8 +7,10 @@ from __future__ import annotations
 import csv
 import json
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+
+import numpy as np
 
 from .config import CampaignConfig, CampaignError
 from .rows import CSV_FIELDS, format_value, parse_row
@@ -18,24 +20,47 @@ __all__ = ["CONFIG_FILE", "RESULTS_FILE", "read_results", "write_rows", "load_co
 CONFIG_FILE, RESULTS_FILE = "campaign.json", "results.csv"
 
 
+def _lines(f) -> Iterator[str]:
+    """The rows' lines of an open results file, each as written: a last line without its newline
+    (the tail of a write a SIGKILL cut short) is not a row, even if its fields happen to parse
+    (a number cut in the last column still does)."""
+    for line in f:
+        if line.endswith("\n"):
+            yield line
+
+
+def _records(path: Path) -> Iterator[tuple[dict | None, str]]:
+    """``(typed row or None if it does not parse, raw line)`` for every whole line of ``path``
+    after its header; :class:`CampaignError` if the header is not :data:`CSV_FIELDS`."""
+    with path.open(newline="") as f:
+        if tuple(next(csv.reader([f.readline()]), ())) != CSV_FIELDS:
+            raise CampaignError(f"{path} is not a sensiservo campaign results file (unexpected columns)")
+        current = [""]
+
+        def source() -> Iterator[str]:
+            for line in _lines(f):
+                current[0] = line
+                yield line
+
+        # one line per row: no field holds a newline (rows.error_text removes them), and only
+        # whole lines are read, so an unclosed quote cannot swallow the next rows
+        for fields in csv.reader(source()):
+            row = None
+            if len(fields) == len(CSV_FIELDS):
+                try:
+                    row = parse_row(dict(zip(CSV_FIELDS, fields)))
+                except ValueError:
+                    pass
+            yield row, current[0]
+
+
 def read_results(path: Path, methods: Iterable[str] | None = None) -> list[dict]:
     """Typed rows of ``results.csv``, complete trials only (every one of ``methods``), sorted by
     trial and method order; a torn last line (a killed writer) and duplicates are dropped."""
     path = Path(path)
     if not path.exists():
         return []
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        if tuple(reader.fieldnames or ()) != CSV_FIELDS:
-            raise CampaignError(f"{path} is not a sensiservo campaign results file (unexpected columns)")
-        rows = []
-        for r in reader:
-            if None in r or any(v is None for v in r.values()):
-                continue  # wrong number of fields: a torn line
-            try:
-                rows.append(parse_row(r))
-            except ValueError:
-                continue
+    rows = [r for r, _ in _records(path) if r is not None]
     order = {m: i for i, m in enumerate(methods)} if methods is not None else None
     by_trial: dict[int, dict[str, dict]] = {}
     for r in rows:
@@ -50,6 +75,37 @@ def read_results(path: Path, methods: Iterable[str] | None = None) -> list[dict]
     return out
 
 
+def _keep_complete(path: Path, cfg: CampaignConfig, retry_failed: bool) -> np.ndarray:
+    """Rewrite ``path`` (atomically) with only the whole, first-seen rows of trials below
+    ``cfg.trials`` that have every method (``retry_failed``: and no failed row); return a boolean
+    array, trial i done. Streams the file twice, raw lines, so memory does not grow with it
+    beyond a few bytes per trial (a 10^6-trial campaign resumes in bounded memory)."""
+    order = {m: i for i, m in enumerate(cfg.methods)}
+    full = (1 << len(order)) - 1
+    have = np.zeros(cfg.trials, np.uint16)  # bit k: a row of method k seen
+    bad = np.zeros(cfg.trials, bool)
+    keep = bytearray()  # per whole line: 1 if it is the first row of its (trial, method)
+    if path.exists():
+        for r, _ in _records(path):
+            k = order.get(r["method"], -1) if r is not None else -1
+            if k < 0 or not 0 <= r["trial"] < cfg.trials or have[r["trial"]] >> k & 1:
+                keep.append(0)
+                continue
+            have[r["trial"]] |= 1 << k
+            bad[r["trial"]] |= r["status"] != "ok"
+            keep.append(1)
+    done = have == full
+    if retry_failed:
+        done &= ~bad
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as out:
+        csv.writer(out, lineterminator="\n").writerow(CSV_FIELDS)
+        if keep:
+            for (r, line), k in zip(_records(path), keep):
+                if k and done[r["trial"]]:
+                    out.write(line)
+    os.replace(tmp, path)
+    return done
 
 
 def write_rows(w, rows: Iterable[dict]) -> None:
@@ -97,22 +153,15 @@ def open_campaign(cfg: CampaignConfig, out: Path, resume: bool = False, retry_fa
             raise CampaignError(f"--resume: the options differ from the campaign in {out}; give only --trials (to extend it) or none")
         if cfg.trials < stored.trials:
             raise CampaignError(f"--resume: --trials {cfg.trials} is fewer than the campaign's {stored.trials}")
-        rows = read_results(csv_path, cfg.methods)
-        if retry_failed:
-            bad = {r["trial"] for r in rows if r["status"] != "ok"}
-            rows = [r for r in rows if r["trial"] not in bad]
-        rows = [r for r in rows if r["trial"] < cfg.trials]
-    else:
-        if stored is not None or csv_path.exists():
-            raise CampaignError(f"{out} already holds a campaign; resume it with --resume or choose another --out")
-        rows = []
+    elif stored is not None or csv_path.exists():
+        raise CampaignError(f"{out} already holds a campaign; resume it with --resume or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / (CONFIG_FILE + ".tmp")
     tmp.write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     os.replace(tmp, out / CONFIG_FILE)
-    _rewrite(csv_path, rows)  # drops torn lines and incomplete trials before appending
-    done = {r["trial"] for r in rows}
-    return [i for i in range(cfg.trials) if i not in done]
+    # drops torn lines, duplicates and incomplete trials before appending
+    done = _keep_complete(csv_path, cfg, retry_failed and resume)
+    return np.flatnonzero(~done).tolist()
 
 
 
