@@ -140,7 +140,7 @@ def main() -> None:
 
     from distributed import Client, LocalCluster  # Dask: this script's reason to exist
 
-    cluster = LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True, dashboard_address=":0")
     try:
         with Client(cluster) as c:
             worker_pids = list(c.run(os.getpid).values())

@@ -42,6 +42,30 @@ def test_visp_harness_builds_times_and_agrees_with_our_ibvs():
     np.testing.assert_allclose(r["visp_velocity"], ours.twist, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.skipif(not visp_installed(), reason="ViSP not found by pkg-config (apt-get install libvisp-dev pkg-config g++)")
+def test_long_lived_visp_harness_serves_blocks_of_the_same_task():
+    """The --serve mode (the paired rounds of `sensiservo bench`): one process, many timed blocks,
+    the same task as the one-shot mode (its velocity, our NumPy/SVD IBVS's); a bad request ends it
+    with an error, not a number."""
+    exe, version = visp_binary(refs.HARNESS)
+    xyz = speed.visp_scene()
+    with refs.ViSPHarness(exe, xyz) as h:
+        assert h.version == version
+        times = [h.block(n) for n in (50, 50, 200)]
+        assert all(isinstance(t, float) and 0 < t < math.inf for t in times)
+        np.testing.assert_allclose(h.velocity, refs.visp_reference(calls=20, repeats=1)["visp_velocity"], rtol=0, atol=0)
+        with pytest.raises(RuntimeError, match="CALLS >= 1"):
+            h.block(0)
+    law = ClassicalIBVS(gain_rotation=0.5, gain_translation=0.5, limits=None)
+    law.engine = "reference"
+    ours = law.step(FeatureSet(points=xyz[:4, :2]), FeatureSet(points=xyz[4:, :2]), DepthEstimate(xyz[:4, 2]))
+    np.testing.assert_allclose(h.velocity, ours.twist, rtol=1e-9, atol=1e-12)
+    r = refs.paired_steps(rounds=2, calls=50, n_scenes=200, warmup=1)
+    assert r["visp_version"] == version and r["paired_rounds"] == 2 and r["paired_warmup_blocks"] == 1
+    for name in ("proposed", "ibvs", "batched", "batched_ibvs"):
+        assert 0 < r[f"visp_ratio_{name}"] < math.inf
+
+
 def test_without_visp_the_figure_is_none_with_a_reason(tmp_path):
     r = refs.visp_reference(harness=tmp_path / "visp_ibvs_bench.cpp")  # no harness source
     assert r["visp_ibvs_step_us"] is None and "visp_ibvs_bench.cpp" in r["visp_note"]

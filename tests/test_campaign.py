@@ -495,3 +495,86 @@ def test_grid_needs_the_rotation_study(tmp_path):
         r = CliRunner().invoke(app, ["campaign", "--trials", "1", *args, "--out", str(tmp_path / "o")])
         assert r.exit_code == 2 and needle in r.output, r.output
         assert not (tmp_path / "o").exists()
+
+
+# -- crash-safe results and a killed campaign at scale (issue 27) ------------------------------------
+def test_a_torn_last_line_is_no_row_and_is_not_duplicated_on_resume(tmp_path):
+    """A SIGKILL can cut the last write anywhere, even inside the last column (elapsed_s), where
+    the line still has every field and parses: only lines ending in a newline are rows."""
+    cfg = cp.CampaignConfig(trials=4, seed=8, methods=("proposed", "ibvs"), mover="ideal").validate()
+    ref = run_api(cfg, tmp_path / "ref")
+    whole = (tmp_path / "ref" / "results.csv").read_text().splitlines(keepends=True)  # header, then (trial, method) sorted
+    assert len(whole) == 1 + 4 * 2 and whole[7].startswith("3,") and ",proposed," in whole[7]
+    out = tmp_path / "c"
+    assert cp.open_campaign(cfg, out) == [0, 1, 2, 3]
+    cut = whole[7][: whole[7].rindex(",") + 4]  # trial 3's proposed row, cut 3 characters into elapsed_s
+    assert cut.count(",") == len(cp.CSV_FIELDS) - 1 and float(cut.rsplit(",", 1)[1]) >= 0  # every field, and it parses
+    kept = "".join(whole[:7])
+    path = out / "results.csv"
+    path.write_text(kept + whole[8] + cut)  # trial 3: its ibvs row whole, its proposed row torn
+    assert det(cp.read_results(path, cfg.methods)) == det(ref[:6])  # trial 3 is not complete
+    path.write_text(kept + whole[1][:-6])  # a torn copy of a recorded row
+    assert det(cp.read_results(path, cfg.methods)) == det(ref[:6])
+    path.write_text(kept + whole[8] + cut)
+    todo = cp.open_campaign(cfg, out, resume=True)
+    assert todo == [3] and path.read_text() == kept  # the torn tail and the incomplete trial dropped
+    cp.execute(cfg, out, todo)
+    got = cp.finalize(cfg, out)
+    assert det(got) == det(ref) and [r["trial"] for r in got] == [0, 0, 1, 1, 2, 2, 3, 3]
+
+
+KILL_N = 2000
+KILL_ARGS = ["--trials", str(KILL_N), "--seed", "27", "--methods", "proposed", "--mover", "ideal", "--batch-size", "100"]
+
+
+@pytest.fixture(scope="module")
+def kill_reference(tmp_path_factory):
+    """The uninterrupted campaign (serial, one unit per 1,000 trials)."""
+    cfg = cp.CampaignConfig(trials=KILL_N, seed=27, methods=("proposed",), mover="ideal")
+    return run_api(cfg, tmp_path_factory.mktemp("killref") / "c")
+
+
+@pytest.fixture
+def local_cluster():
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
+        yield c.scheduler_address
+
+
+def whole_rows_per_trial(path: Path) -> np.ndarray:
+    """How many whole lines each trial index has (the raw file, not the reader under test)."""
+    counts = np.zeros(KILL_N, int)
+    for line in path.read_text().splitlines(keepends=True)[1:]:
+        if line.endswith("\n"):
+            counts[int(line.split(",", 1)[0])] += 1
+    return counts
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["pool", "dask"])
+def test_a_killed_large_campaign_resumes_with_nothing_lost_or_duplicated(tmp_path, kill_reference, backend, request):
+    """2,000 trials on the default (batch) engine in units of 100, the client SIGKILLed mid-run
+    (its whole process group: no clean-up), resumed with --resume: every trial exactly once, the
+    rows of the uninterrupted campaign."""
+    where = ["--workers", "2"] if backend == "pool" else ["--scheduler", request.getfixturevalue("local_cluster")]
+    out = tmp_path / "c"
+    p = subprocess.Popen([sys.executable, "-m", "sensiservo.cli", "campaign", *KILL_ARGS, *where, "--quiet", "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while (not (out / "results.csv").exists() or len((out / "results.csv").read_bytes().splitlines()) < 301) and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        os.killpg(p.pid, signal.SIGKILL)
+        _, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == -signal.SIGKILL, stderr
+    left = whole_rows_per_trial(out / "results.csv")
+    assert left.max() == 1 and 300 <= left.sum() < KILL_N  # killed mid-run
+    r = cli("campaign", "--resume", "--out", str(out), *where, "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["trials"] == KILL_N
+    assert (whole_rows_per_trial(out / "results.csv") == 1).all()
+    _same_rows(cp.read_results(out / "results.csv", ("proposed",)), kill_reference)

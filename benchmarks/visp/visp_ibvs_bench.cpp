@@ -1,6 +1,7 @@
 // ViSP's classical IBVS step, timed: the anchor of `sensiservo bench` (docs/performance.md).
 //
-//   visp_ibvs_bench CALLS REPEATS < scene.txt
+//   visp_ibvs_bench CALLS REPEATS < scene.txt     one-shot: the median of REPEATS blocks
+//   visp_ibvs_bench --serve < requests           long-lived: one block per request line
 //
 // scene.txt: 24 numbers, the 4 current points (x y Z, normalized coordinates and depth in m)
 // then the 4 desired points (x y Z). The task is ViSP's textbook 4-point IBVS: vpFeaturePoint,
@@ -10,6 +11,14 @@
 // Printed: one JSON object with the median over REPEATS blocks of the mean time of CALLS
 // calls (us), and the velocity of one call (so the caller can check the task is the one it
 // meant, against its own IBVS).
+//
+//
+// --serve (`ViSPHarness` of benchmarks/references.py, the paired rounds of `sensiservo bench`):
+// reads the 24 numbers of the scene, prints one JSON line {"visp_version", "velocity"}, then
+// for each request line "CALLS" times one block of CALLS calls and prints one line, the mean
+// time per call in us; "quit" or end of input ends it. The process and its task live across
+// the requests, so ViSP's step is timed warm, as ours is in the same Python process; the caller
+// does the warm-up blocks on both sides alike. Every line of output is flushed at once.
 //
 // Built by `visp_reference` of benchmarks/references.py with
 //   g++ -O2 visp_ibvs_bench.cpp $(pkg-config --cflags --libs visp)
@@ -24,6 +33,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
+#include <string>
 #include <vector>
 
 #define SENSISERVO_STR2(x) #x
@@ -32,28 +42,19 @@
 static const int N_POINTS = 4;
 static const double GAIN = 0.5;  // the cost does not depend on it
 
-int main(int argc, char **argv)
+static bool read_scene(double *xyz)
 {
-  if (argc != 3) {
-    std::fprintf(stderr, "usage: %s CALLS REPEATS < scene.txt (24 numbers: 4 x (x y Z) current, then desired)\n", argv[0]);
-    return 2;
-  }
-  const long calls = std::atol(argv[1]);
-  const long repeats = std::atol(argv[2]);
-  if (calls < 1 || repeats < 1) {
-    std::fprintf(stderr, "CALLS and REPEATS must be >= 1\n");
-    return 2;
-  }
-  double xyz[2 * N_POINTS * 3];
-  for (double &v : xyz) {
-    if (!(std::cin >> v)) {
+  for (int k = 0; k < 2 * N_POINTS * 3; ++k) {
+    if (!(std::cin >> xyz[k])) {
       std::fprintf(stderr, "expected 24 numbers on stdin\n");
-      return 2;
+      return false;
     }
   }
+  return true;
+}
 
-  vpFeaturePoint current[N_POINTS], desired[N_POINTS];
-  vpServo task;
+static void build_task(vpServo &task, vpFeaturePoint *current, vpFeaturePoint *desired, const double *xyz)
+{
   task.setServo(vpServo::EYEINHAND_CAMERA);
   task.setInteractionMatrixType(vpServo::CURRENT, vpServo::PSEUDO_INVERSE);
   task.setLambda(GAIN);
@@ -63,6 +64,76 @@ int main(int argc, char **argv)
     desired[i].buildFrom(d[0], d[1], d[2]);
     task.addFeature(current[i], desired[i]);
   }
+}
+
+// mean time of one call (us) over a block of `calls` calls; `sink` keeps every result alive
+static double block_us(vpServo &task, long calls, double &sink)
+{
+  const auto t0 = std::chrono::steady_clock::now();
+  for (long i = 0; i < calls; ++i)
+    sink += task.computeControlLaw()[0];
+  const auto t1 = std::chrono::steady_clock::now();
+  return std::chrono::duration<double, std::micro>(t1 - t0).count() / calls;
+}
+
+static void print_velocity(const vpColVector &v)
+{
+  for (unsigned int i = 0; i < v.size(); ++i)
+    std::printf("%s%.17g", i ? ", " : "", v[i]);
+}
+
+static int serve()
+{
+  double xyz[2 * N_POINTS * 3];
+  if (!read_scene(xyz))
+    return 2;
+  vpFeaturePoint current[N_POINTS], desired[N_POINTS];
+  vpServo task;
+  build_task(task, current, desired, xyz);
+  vpColVector v = task.computeControlLaw();
+  std::printf("{\"visp_version\": \"%s\", \"gain\": %g, \"velocity\": [", SENSISERVO_STR(VISP_VERSION), GAIN);
+  print_velocity(v);
+  std::printf("]}\n");
+  std::fflush(stdout);
+  double sink = 0.0;
+  std::string line;
+  std::getline(std::cin, line);  // the rest of the scene's line
+  while (std::getline(std::cin, line)) {
+    if (line == "quit")
+      break;
+    const long calls = std::atol(line.c_str());
+    if (calls < 1) {
+      std::fprintf(stderr, "a request is CALLS >= 1 or quit, got '%s'\n", line.c_str());
+      return 2;
+    }
+    std::printf("%.9g\n", block_us(task, calls, sink));
+    std::fflush(stdout);
+  }
+  std::fprintf(stderr, "checksum %.17g\n", sink);
+  return 0;
+}
+
+int main(int argc, char **argv)
+{
+  if (argc == 2 && std::string(argv[1]) == "--serve")
+    return serve();
+  if (argc != 3) {
+    std::fprintf(stderr, "usage: %s CALLS REPEATS < scene.txt | %s --serve < requests (24 numbers: 4 x (x y Z) current, then desired)\n", argv[0], argv[0]);
+    return 2;
+  }
+  const long calls = std::atol(argv[1]);
+  const long repeats = std::atol(argv[2]);
+  if (calls < 1 || repeats < 1) {
+    std::fprintf(stderr, "CALLS and REPEATS must be >= 1\n");
+    return 2;
+  }
+  double xyz[2 * N_POINTS * 3];
+  if (!read_scene(xyz))
+    return 2;
+
+  vpFeaturePoint current[N_POINTS], desired[N_POINTS];
+  vpServo task;
+  build_task(task, current, desired, xyz);
 
   vpColVector v = task.computeControlLaw();
   double sink = 0.0;  // keeps every call's result alive
@@ -70,21 +141,15 @@ int main(int argc, char **argv)
     sink += task.computeControlLaw()[0];
 
   std::vector<double> blocks;
-  for (long r = 0; r < repeats; ++r) {
-    const auto t0 = std::chrono::steady_clock::now();
-    for (long i = 0; i < calls; ++i)
-      sink += task.computeControlLaw()[0];
-    const auto t1 = std::chrono::steady_clock::now();
-    blocks.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count() / calls);
-  }
+  for (long r = 0; r < repeats; ++r)
+    blocks.push_back(block_us(task, calls, sink));
   std::sort(blocks.begin(), blocks.end());
   const size_t n = blocks.size();
   const double median = n % 2 ? blocks[n / 2] : 0.5 * (blocks[n / 2 - 1] + blocks[n / 2]);
 
   std::printf("{\"visp_version\": \"%s\", \"visp_ibvs_step_us\": %.6g, \"calls\": %ld, \"repeats\": %ld, \"gain\": %g, \"velocity\": [",
               SENSISERVO_STR(VISP_VERSION), median, calls, repeats, GAIN);
-  for (unsigned int i = 0; i < v.size(); ++i)
-    std::printf("%s%.17g", i ? ", " : "", v[i]);
+  print_velocity(v);
   std::printf("], \"checksum\": %.17g}\n", sink);
   return 0;
 }
