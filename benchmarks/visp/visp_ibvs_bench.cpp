@@ -42,28 +42,34 @@
 static const int N_POINTS = 4;
 static const double GAIN = 0.5;  // the cost does not depend on it
 
-static bool read_scene(double *xyz)
+// ViSP's task for the scene on stdin; it must stay where it is built (vpServo keeps pointers to
+// the features)
+struct Task {
+  vpFeaturePoint current[N_POINTS], desired[N_POINTS];
+  vpServo servo;
+  vpColVector velocity;  // of the first call
+};
+
+static bool load_task(Task &t)
 {
-  for (int k = 0; k < 2 * N_POINTS * 3; ++k) {
-    if (!(std::cin >> xyz[k])) {
+  double xyz[2 * N_POINTS * 3];
+  for (double &v : xyz) {
+    if (!(std::cin >> v)) {
       std::fprintf(stderr, "expected 24 numbers on stdin\n");
       return false;
     }
   }
-  return true;
-}
-
-static void build_task(vpServo &task, vpFeaturePoint *current, vpFeaturePoint *desired, const double *xyz)
-{
-  task.setServo(vpServo::EYEINHAND_CAMERA);
-  task.setInteractionMatrixType(vpServo::CURRENT, vpServo::PSEUDO_INVERSE);
-  task.setLambda(GAIN);
+  t.servo.setServo(vpServo::EYEINHAND_CAMERA);
+  t.servo.setInteractionMatrixType(vpServo::CURRENT, vpServo::PSEUDO_INVERSE);
+  t.servo.setLambda(GAIN);
   for (int i = 0; i < N_POINTS; ++i) {
     const double *c = xyz + 3 * i, *d = xyz + 3 * (N_POINTS + i);
-    current[i].buildFrom(c[0], c[1], c[2]);
-    desired[i].buildFrom(d[0], d[1], d[2]);
-    task.addFeature(current[i], desired[i]);
+    t.current[i].buildFrom(c[0], c[1], c[2]);
+    t.desired[i].buildFrom(d[0], d[1], d[2]);
+    t.servo.addFeature(t.current[i], t.desired[i]);
   }
+  t.velocity = t.servo.computeControlLaw();
+  return true;
 }
 
 // mean time of one call (us) over a block of `calls` calls; `sink` keeps every result alive
@@ -84,15 +90,11 @@ static void print_velocity(const vpColVector &v)
 
 static int serve()
 {
-  double xyz[2 * N_POINTS * 3];
-  if (!read_scene(xyz))
+  Task task;
+  if (!load_task(task))
     return 2;
-  vpFeaturePoint current[N_POINTS], desired[N_POINTS];
-  vpServo task;
-  build_task(task, current, desired, xyz);
-  vpColVector v = task.computeControlLaw();
   std::printf("{\"visp_version\": \"%s\", \"gain\": %g, \"velocity\": [", SENSISERVO_STR(VISP_VERSION), GAIN);
-  print_velocity(v);
+  print_velocity(task.velocity);
   std::printf("]}\n");
   std::fflush(stdout);
   double sink = 0.0;
@@ -106,7 +108,7 @@ static int serve()
       std::fprintf(stderr, "a request is CALLS >= 1 or quit, got '%s'\n", line.c_str());
       return 2;
     }
-    std::printf("%.9g\n", block_us(task, calls, sink));
+    std::printf("%.9g\n", block_us(task.servo, calls, sink));
     std::fflush(stdout);
   }
   std::fprintf(stderr, "checksum %.17g\n", sink);
@@ -127,29 +129,23 @@ int main(int argc, char **argv)
     std::fprintf(stderr, "CALLS and REPEATS must be >= 1\n");
     return 2;
   }
-  double xyz[2 * N_POINTS * 3];
-  if (!read_scene(xyz))
+  Task task;
+  if (!load_task(task))
     return 2;
-
-  vpFeaturePoint current[N_POINTS], desired[N_POINTS];
-  vpServo task;
-  build_task(task, current, desired, xyz);
-
-  vpColVector v = task.computeControlLaw();
   double sink = 0.0;  // keeps every call's result alive
   for (long i = 0; i < std::max(10L, calls / 5); ++i)  // warm-up
-    sink += task.computeControlLaw()[0];
+    sink += task.servo.computeControlLaw()[0];
 
   std::vector<double> blocks;
   for (long r = 0; r < repeats; ++r)
-    blocks.push_back(block_us(task, calls, sink));
+    blocks.push_back(block_us(task.servo, calls, sink));
   std::sort(blocks.begin(), blocks.end());
   const size_t n = blocks.size();
   const double median = n % 2 ? blocks[n / 2] : 0.5 * (blocks[n / 2 - 1] + blocks[n / 2]);
 
   std::printf("{\"visp_version\": \"%s\", \"visp_ibvs_step_us\": %.6g, \"calls\": %ld, \"repeats\": %ld, \"gain\": %g, \"velocity\": [",
               SENSISERVO_STR(VISP_VERSION), median, calls, repeats, GAIN);
-  print_velocity(v);
+  print_velocity(task.velocity);
   std::printf("], \"checksum\": %.17g}\n", sink);
   return 0;
 }
