@@ -116,13 +116,14 @@ def check_results(path: Path, n: int, methods: tuple[str, ...]) -> dict:
 
 
 def phase_stats(samples: list[dict]) -> dict:
-    """The run phase: from the first sample to the last one where ``results.csv`` grew."""
+    """The run phase: from the first sample to the last one where ``results.csv`` grew; its RSS
+    peak leaves that last sample out (the summary of the whole file may have started by then)."""
     grew = [k for k in range(1, len(samples)) if samples[k]["csv_bytes"] > samples[k - 1]["csv_bytes"]]
     end = grew[-1] if grew else len(samples) - 1
     run = samples[: end + 1]
     peak = lambda ss, key: max((s[key] for s in ss if s[key] is not None), default=None)  # noqa: E731
     wpeak = max((w for s in samples for w in s["workers_rss_mb"] if w is not None), default=None)
-    return {"run_s": run[-1]["t_s"] - run[0]["t_s"], "client_rss_peak_run_mb": peak(run, "client_rss_mb"), "client_rss_peak_mb": peak(samples, "client_rss_mb"), "workers_rss_peak_mb": wpeak}
+    return {"run_s": run[-1]["t_s"] - run[0]["t_s"], "client_rss_peak_run_mb": peak(run[:-1] or run, "client_rss_mb"), "client_rss_peak_mb": peak(samples, "client_rss_mb"), "workers_rss_peak_mb": wpeak}
 
 
 def main() -> None:

@@ -214,11 +214,12 @@ def test_killed_workers_lose_nothing(tmp_path):
             killed.append(pid)
             os.kill(pid, signal.SIGKILL)
 
-    assert det(run_api(cfg, tmp_path / "kill", workers=2, on_trial=kill_once)) == ref
+    # (the per-trial engine: one trial per unit, so a crash is a trial's)
+    assert det(run_api(cfg, tmp_path / "kill", workers=2, on_trial=kill_once, engine="trial")) == ref
     assert killed and pids_after and killed[0] not in pids_after  # the other trials ran on new workers
 
     # a trial that kills its worker every time: recorded as failed, the rest complete
-    rows = det(run_api(cfg, tmp_path / "poison", workers=2, runner=die_on_trial_3))
+    rows = det(run_api(cfg, tmp_path / "poison", workers=2, runner=die_on_trial_3, engine="trial"))
     assert [r for r in rows if r["trial"] != 3] == [r for r in ref if r["trial"] != 3]
     dead = [r for r in rows if r["trial"] == 3]
     assert len(dead) == 3 and all(r["status"] == "failed" and r["error"].startswith("WorkerDied") for r in dead)
