@@ -202,7 +202,7 @@ def die_on_trial_3(cfg, t):
 @pytest.mark.slow
 def test_killed_workers_lose_nothing(tmp_path):
     cfg = cp.CampaignConfig(trials=20, seed=4, mover="ideal")
-    ref = det(run_api(cfg, tmp_path / "ref", workers=1))
+    ref = det(run_api(cfg, tmp_path / "ref", workers=1, engine="trial"))  # the engine of the runs below
 
     # a worker killed from outside (os.kill) mid-campaign: the pool is rebuilt, the trials in flight re-run
     killed, pids_after = [], set()
