@@ -44,6 +44,7 @@ import numpy as np
 
 from ..features import FeatureError, FeatureSet
 from ..features.point import point_rows
+from . import kernels
 from .base import MatrixReport, ServoLaw, StepDiagnostics, pinv_checked
 from .depth import DepthEstimate
 from .errors import ServoInputError
@@ -54,7 +55,12 @@ __all__ = [
     "HybridVS",
     "HomographyPose",
     "extended_interaction",
+    "extended_interactions",
     "refine_homography",
+    "refine_homographies",
+    "euclidean_homographies",
+    "hybrid_commands",
+    "hybrid_converged",
     "decompose_with_normal",
 ]
 
@@ -63,15 +69,19 @@ def extended_interaction(x: float, y: float, Z: float) -> tuple[np.ndarray, np.n
     """``(L_v, L_vw)`` of the extended image coordinates ``(x, y, log Z)`` of a point at depth
     ``Z`` (m) imaged at ``(x, y)``: ``d/dt (x, y, log Z) = L_v v + L_vw w`` (Malis et al.
     1999; rows 1-2 are the point interaction matrix, row 3 is ``(dZ/dt) / Z``)."""
-    rows = point_rows(np.array([float(x)]), np.array([float(y)]), 1.0 / Z)[0]  # eq. (1)
-    L_v = np.vstack([rows[:, :3], [0.0, 0.0, -1.0 / Z]])
-    L_vw = np.vstack([rows[:, 3:], [-y, x, 0.0]])
+    L_v, L_vw = extended_interactions(np.array([float(x)]), np.array([float(y)]), np.array([float(Z)]))
+    return L_v[0], L_vw[0]
+
+
+def extended_interactions(x: np.ndarray, y: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`extended_interaction` of ``k`` points at once: ``(L_v, L_vw)``, each ``(k, 3, 3)``."""
+    rows = point_rows(x, y, 1.0 / Z)  # eq. (1)
+    L_v = np.zeros((len(x), 3, 3))
+    L_vw = np.zeros((len(x), 3, 3))
+    L_v[:, :2], L_vw[:, :2] = rows[:, :, :3], rows[:, :, 3:]
+    L_v[:, 2, 2] = -1.0 / Z
+    L_vw[:, 2, 0], L_vw[:, 2, 1] = -y, x
     return L_v, L_vw
-
-
-def _transfer(h: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    w = P @ h[6:9]
-    return (P @ h[0:3]) / w, (P @ h[3:6]) / w, w
 
 
 def refine_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iterations: int = 5) -> np.ndarray:
@@ -83,38 +93,78 @@ def refine_homography(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iteration
     sensitivity is ~sqrt of that where its two solutions nearly coincide (translation along
     the normal, i.e. the camera backing away from the target), which gave up to 1.5e-4 rad of
     rotation error on exact features. A step is kept only if it lowers the cost, so noisy
-    data cannot make things worse.
+    data cannot make things worse. It is :func:`refine_homographies` on one homography.
     """
-    P = np.column_stack([src, np.ones(len(src))])
-    h = np.asarray(H, dtype=float).ravel() / np.linalg.norm(H)
-    n = len(src)
+    return refine_homographies(np.asarray(H, dtype=float)[None], np.asarray(src, dtype=float)[None], np.asarray(dst, dtype=float)[None], iterations)[0]
 
-    def cost(h):
-        u, v, w = _transfer(h, P)
-        if np.any(w == 0):
-            return np.inf, None
-        r = np.concatenate([u - dst[:, 0], v - dst[:, 1]])
-        return float(r @ r), r
 
-    c, r = cost(h)
-    for _ in range(iterations):
-        if r is None or c == 0.0:
-            break
-        u, v, w = _transfer(h, P)
-        J = np.zeros((2 * n, 9))
-        J[:n, 0:3] = P / w[:, None]
-        J[:n, 6:9] = -(u / w)[:, None] * P
-        J[n:, 3:6] = P / w[:, None]
-        J[n:, 6:9] = -(v / w)[:, None] * P
-        # J has the scale of h in its null space; lstsq's minimum-norm step ignores it.
-        step = np.linalg.lstsq(J, -r, rcond=None)[0]
-        h_new = h + step
-        h_new /= np.linalg.norm(h_new)
-        c_new, r_new = cost(h_new)
-        if not c_new < c:
-            break
-        h, c, r = h_new, c_new, r_new
-    return h.reshape(3, 3)
+def refine_homographies(H: np.ndarray, src: np.ndarray, dst: np.ndarray, iterations: int = 5) -> np.ndarray:
+    """:func:`refine_homography` of ``k`` homographies ``H (k, 3, 3)`` from ``src``, ``dst (k,
+    n, 2)`` at once (the batched engine's 2.5-D VS), each with its own stopping rule: the
+    compiled ``kernels.refine_homographies_batch`` (Gauss-Newton, the minimum-norm step through
+    a Givens triangle: ``J`` has the scale of ``h`` in its null space)."""
+    out = np.empty((len(H), 3, 3))
+    kernels.refine_homographies_batch(np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(src, dtype=float), np.ascontiguousarray(dst, dtype=float), int(iterations), out)
+    return out
+
+
+def euclidean_homographies(H: np.ndarray, src: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
+    """Each ``H (k, 3, 3)`` (desired -> current, from the desired points ``src (k, n, 2)``) as a
+    Euclidean homography: middle singular value 1, the sign that puts every point in front
+    (``(H m*)_z = Z / Z* > 0``). Returns ``(H, ratio (k, n), problem)``, ``problem[i]`` None or
+    why scene ``i`` has no rigid motion (degenerate, points behind a camera, mirrored)."""
+    sv = np.linalg.svd(H, compute_uv=False)
+    H = H / sv[:, 1, None, None]  # a Euclidean homography has middle singular value 1
+    mstar = np.concatenate([src, np.ones(src.shape[:2] + (1,))], axis=2)
+    ratio = np.matmul(mstar, H[:, 2, :, None])[..., 0]  # (H m*)_z = Z / Z*: must be > 0 for all, which fixes the sign of H
+    flip = np.all(ratio < 0, axis=1)
+    H[flip], ratio[flip] = -H[flip], -ratio[flip]
+    det = np.linalg.det(H)
+    problem: list[str | None] = [None] * len(H)
+    for i in range(len(H)):
+        if not sv[i, 2] > 1e-9 * sv[i, 0]:
+            problem[i] = f"degenerate homography (singular values {sv[i]})"
+        elif not np.all(ratio[i] > 0):
+            problem[i] = f"homography puts some points behind a camera (Z/Z* = {ratio[i]})"
+        # det(R + t n^T) = 1 + n^T R^T t = d / d* (distance ratio to the plane) > 0 for a rigid motion.
+        elif not det[i] > 0:
+            problem[i] = "orientation-reversing homography (mirrored points): no rigid motion"
+    return H, ratio, problem
+
+
+def hybrid_commands(law: "HybridVS", P: np.ndarray, Pd: np.ndarray, ratio: np.ndarray, n: np.ndarray, R: np.ndarray) -> dict:
+    """The 2-1/2-D command of ``k`` scenes from their selected decompositions (``ratio (k,)``
+    ``Z / Z*`` of the reference point, ``n (k, 3)``, ``R (k, 3, 3) = cR_c*``) and the reference
+    point ``P``, ``Pd (k, 2)`` (current, desired): ``w = -lambda_w theta u``, ``v = -L_v^-1
+    (lambda_v e_v + L_vw w)`` (Malis et al. 1999; module docstring). Returns the arrays ``v``,
+    ``w``, ``v_error``, ``v_compensation``, ``e_v``, ``theta_u``, ``angle`` (``|theta u|``)
+    and ``ok`` (False: a depth that is not finite and > 0, where L_v is not invertible; the
+    reference raises through :func:`pinv_checked` there)."""
+    x, y, xs, ys = P[:, 0], P[:, 1], Pd[:, 0], Pd[:, 1]
+    mstar = np.stack([xs, ys, np.ones(len(xs))], axis=1)
+    Zstar = law.desired_distance / np.matmul(n[:, None, :], mstar[..., None])[:, 0, 0]
+    Z = ratio * Zstar
+    tu = theta_u(np.swapaxes(R, 1, 2))  # c*R_c = (cR_c*)^T
+    w = -law.gain_rotation * tu
+    e_v = np.stack([x - xs, y - ys, np.log(ratio)], axis=1)
+    _, L_vw = extended_interactions(x, y, Z)
+    ok = np.isfinite(Z) & (Z > 0) & np.isfinite(x) & np.isfinite(y)
+    # L_v = (1/Z) [[-1, 0, x], [0, -1, y], [0, 0, -1]] (extended_interaction) is invertible for
+    # every finite Z > 0: L_v^-1 = Z [[-1, 0, -x], [0, -1, -y], [0, 0, -1]], so -L_v^-1 a is
+    # Z (a_0 + x a_2, a_1 + y a_2, a_2)
+    def minus_inv(a):
+        return Z[:, None] * np.stack([a[:, 0] + x * a[:, 2], a[:, 1] + y * a[:, 2], a[:, 2]], axis=1)
+
+    v_error = minus_inv(law.gain_translation * e_v)
+    v_comp = minus_inv(np.matmul(L_vw, w[..., None])[..., 0])
+    angle = np.sqrt(tu[:, 0] * tu[:, 0] + tu[:, 1] * tu[:, 1] + tu[:, 2] * tu[:, 2])
+    return dict(v=v_error + v_comp, w=w, v_error=v_error, v_compensation=v_comp, e_v=e_v, theta_u=tu, angle=angle, ok=ok)
+
+
+def hybrid_converged(th: Thresholds, angle: np.ndarray, point_error: np.ndarray, log_depth: np.ndarray) -> np.ndarray:
+    """:meth:`HybridVS.is_converged` of ``k`` scenes: ``|theta u|``, the reference point's
+    errors ``(k, 2)`` and ``|log(Z / Z*)|``."""
+    return (angle < th.angle) & np.all(np.abs(point_error) < th.point, axis=1) & (log_depth < th.log_depth)
 
 
 def decompose_with_normal(H: np.ndarray, n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -259,69 +309,69 @@ class HybridVS(ServoLaw):
         key = src.tobytes()
         if key != self._desired_key:
             self._normal, self._desired_key = None, key
+        H = refine_homography(self.find_homography(src, dst), src, dst)
+        (H,), (ratio,), (problem,) = euclidean_homographies(H[None], src[None])
+        if problem is not None:
+            raise ServoInputError(f"{self.name}: {problem}")
+        prior = self._normal if self._normal is not None else self.normal_prior
+        prior_name = "previous step's normal" if self._normal is not None else "normal prior"
+        R, t, n, candidates, rule, held = self.decompose(H, src, dst, prior, prior_name, notes)
+        if held:
+            self._normal = n
+        notes.append(f"2.5d: {rule}")
+        return HomographyPose(H=H, R=R, t=t, n=n, ratio=ratio, candidates=candidates, rule=rule)
 
+    def find_homography(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """``cv2.findHomography(src, dst, 0)`` (least squares on all points), checked."""
         try:
             H, _ = cv2.findHomography(src, dst, 0)
         except cv2.error as e:
             raise ServoInputError(f"{self.name}: findHomography failed: {e}") from None
         if H is None or np.shape(H) != (3, 3) or not np.all(np.isfinite(H)):
             raise ServoInputError(f"{self.name}: no homography (degenerate, e.g. collinear, points)")
-        H = refine_homography(H, src, dst)
-        sv = np.linalg.svd(H, compute_uv=False)
-        if not sv[2] > 1e-9 * sv[0]:
-            raise ServoInputError(f"{self.name}: degenerate homography (singular values {sv})")
-        H = H / sv[1]  # a Euclidean homography has middle singular value 1
-        mstar = np.column_stack([src, np.ones(len(src))])
-        ratio = mstar @ H[2]  # (H m*)_z = Z / Z*: must be > 0 for all, which fixes the sign of H
-        if np.all(ratio < 0):
-            H, ratio = -H, -ratio
-        if not np.all(ratio > 0):
-            raise ServoInputError(f"{self.name}: homography puts some points behind a camera (Z/Z* = {ratio})")
-        # det(R + t n^T) = 1 + n^T R^T t = d / d* (distance ratio to the plane) > 0 for a rigid motion.
-        if not np.linalg.det(H) > 0:
-            raise ServoInputError(f"{self.name}: orientation-reversing homography (mirrored points): no rigid motion")
+        return H
 
+    def decompose(self, H: np.ndarray, src: np.ndarray, dst: np.ndarray, prior: np.ndarray, prior_name: str, notes: list[str] | None, points32=None):
+        """The selected decomposition of the Euclidean ``H`` (see the class docstring):
+        ``(R, t, n, candidates, rule, held)``; ``held``: ``n`` is the normal to hold for the
+        next step (False in the near-rotation branch, which keeps the held one). ``notes``
+        None: no notes (the batched engine). ``points32``: ``(src, dst)`` as the float32
+        ``(n, 1, 2)`` arrays the visibility filter takes (the batched engine converts all at once)."""
         try:
             _, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
         except cv2.error as e:
             raise ServoInputError(f"{self.name}: decomposeHomographyMat failed: {e}") from None
-        normals = [np.asarray(n, dtype=float).ravel() for n in ns]
-        prior = self._normal if self._normal is not None else self.normal_prior
-        prior_name = "previous step's normal" if self._normal is not None else "normal prior"
-
-        if len(normals) and all(np.linalg.norm(n) > 0.5 for n in normals):
-            keep = cv2.filterHomographyDecompByVisibleRefpoints(
-                Rs, ns, src.astype(np.float32).reshape(-1, 1, 2), dst.astype(np.float32).reshape(-1, 1, 2)
-            )
+        normals = np.asarray(ns, dtype=float).reshape(-1, 3)
+        norms = np.sqrt((normals * normals).sum(axis=1))
+        if len(normals) and np.all(norms > 0.5):
+            s32, d32 = points32 if points32 is not None else (src.astype(np.float32).reshape(-1, 1, 2), dst.astype(np.float32).reshape(-1, 1, 2))
+            keep = cv2.filterHomographyDecompByVisibleRefpoints(Rs, ns, s32, d32)
             keep = [] if keep is None else [int(k) for k in np.asarray(keep).ravel()]
             if not keep:
                 raise ServoInputError(f"{self.name}: no homography decomposition puts the points in front of both cameras")
-            dots = [float(normals[k] @ prior) / np.linalg.norm(normals[k]) for k in keep]
+            dots = list((normals[keep] @ prior) / norms[keep])
             k = keep[int(np.argmax(dots))]
             R = np.asarray(Rs[k], dtype=float)
             t = np.asarray(ts[k], dtype=float).ravel()
-            n = normals[k] / np.linalg.norm(normals[k])
+            n = normals[k] / norms[k]
             if len(keep) == 1:
                 rule = "unique visible solution"
             else:
                 rule = f"{len(keep)} visible solutions: normal closest to the {prior_name}"
-                ang = np.sort(np.degrees(np.arccos(np.clip(dots, -1.0, 1.0))))
-                # The two solutions merge as R^T t becomes parallel to n; near that the
-                # companion's normal is close to the true one and noise could swap them.
-                if ang[1] - ang[0] < 1.0:
-                    notes.append(f"2.5d: candidate normals {ang[0]:.3f} and {ang[1]:.3f} deg from the {prior_name}")
-            self._normal = n
-            candidates = len(keep)
-        else:
-            # OpenCV's pure-rotation branch (n = 0, t = 0, R = H): hold the normal, see class doc.
-            n = prior / np.linalg.norm(prior)
-            R, t = decompose_with_normal(H, n)
-            if not (np.all(mstar @ n > 0) and np.all(np.column_stack([dst, np.ones(len(dst))]) @ (R @ n) > 0)):
-                raise ServoInputError(f"{self.name}: the held normal puts points behind a camera")
-            rule = f"near-rotation homography: decomposed with the {prior_name}"
-            candidates = 1
-        notes.append(f"2.5d: {rule}")
-        return HomographyPose(H=H, R=R, t=t, n=n, ratio=ratio, candidates=candidates, rule=rule)
+                if notes is not None:
+                    ang = np.sort(np.degrees(np.arccos(np.clip(dots, -1.0, 1.0))))
+                    # The two solutions merge as R^T t becomes parallel to n; near that the
+                    # companion's normal is close to the true one and noise could swap them.
+                    if ang[1] - ang[0] < 1.0:
+                        notes.append(f"2.5d: candidate normals {ang[0]:.3f} and {ang[1]:.3f} deg from the {prior_name}")
+            return R, t, n, len(keep), rule, True
+        # OpenCV's pure-rotation branch (n = 0, t = 0, R = H): hold the normal, see class doc.
+        n = prior / np.linalg.norm(prior)
+        R, t = decompose_with_normal(H, n)
+        mstar = np.column_stack([src, np.ones(len(src))])
+        if not (np.all(mstar @ n > 0) and np.all(np.column_stack([dst, np.ones(len(dst))]) @ (R @ n) > 0)):
+            raise ServoInputError(f"{self.name}: the held normal puts points behind a camera")
+        return R, t, n, 1, f"near-rotation homography: decomposed with the {prior_name}", False
 
     # -- the law -------------------------------------------------------------------------------
     def validate(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> None:
@@ -332,37 +382,27 @@ class HybridVS(ServoLaw):
     def _command(self, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None, err: FeatureError, diag: StepDiagnostics) -> np.ndarray:
         est = self.estimate(current, desired, diag.notes)
         i = self.reference_point
-        x, y = current.points[i]
-        xs, ys = desired.points[i]
-        mstar = np.array([xs, ys, 1.0])
-        Zstar = self.desired_distance / float(est.n @ mstar)
-        Z = float(est.ratio[i]) * Zstar
-
-        tu = theta_u(est.R.T)  # c*R_c = (cR_c*)^T
-        w = -self.gain_rotation * tu
-        e_v = np.array([x - xs, y - ys, np.log(est.ratio[i])])
-        L_v, L_vw = extended_interaction(x, y, Z)
-        L_v_inv, rep = pinv_checked(L_v, "L_v", need_rank=3)
-        v_error = -L_v_inv @ (self.gain_translation * e_v)
-        v_comp = -L_v_inv @ (L_vw @ w)
-        v = v_error + v_comp
-
+        c = hybrid_commands(self, current.points[i][None], desired.points[i][None], est.ratio[i : i + 1], est.n[None], est.R[None])
+        Z = float(est.ratio[i]) * self.desired_distance / float(est.n @ [*desired.points[i], 1.0])
+        # L_v's report (and, for a depth that is not finite and > 0, its error) from the pseudo-inverse
+        diag.matrices["L_v"] = pinv_checked(extended_interaction(*current.points[i], Z)[0], "L_v", need_rank=3)[1]
+        if not c["ok"][0]:
+            raise ServoInputError(f"{self.name}: depth of the reference point {Z} is not finite and > 0")
+        v, w, tu, e_v = c["v"][0], c["w"][0], c["theta_u"][0], c["e_v"][0]
         sv = np.linalg.svd(est.H, compute_uv=False)
-        diag.matrices["L_v"] = rep
         diag.matrices["H"] = MatrixReport(shape=(3, 3), rank=3, cond=float(sv[0] / sv[2]))
         base = dict(diag.errors)
         diag.errors.update(
             point=float(max(abs(e_v[0]), abs(e_v[1]))),
             point_all=base.get("point", 0.0),
             line_angle=base.get("angle", 0.0),
-            angle=float(np.linalg.norm(tu)),
+            angle=float(c["angle"][0]),
             log_depth=float(abs(e_v[2])),
         )
-        diag.parts.update(v=v, w=w, v_error=v_error, v_compensation=v_comp, e_v=e_v, theta_u=tu, normal=est.n)
+        diag.parts.update(v=v, w=w, v_error=c["v_error"][0], v_compensation=c["v_compensation"][0], e_v=e_v, theta_u=tu, normal=est.n)
         diag.gain_rotation = self.gain_rotation
         return np.concatenate([v, w])
 
     def is_converged(self, err: FeatureError, diag: StepDiagnostics) -> bool:
-        th = self.thresholds
-        ep = np.abs(err.points[self.reference_point])
-        return bool(diag.errors["angle"] < th.angle and np.all(ep < th.point) and diag.errors["log_depth"] < th.log_depth)
+        e = diag.errors
+        return bool(hybrid_converged(self.thresholds, np.array([e["angle"]]), err.points[self.reference_point][None], np.array([e["log_depth"]]))[0])
