@@ -94,21 +94,25 @@ def test_trial_depends_only_on_seed_and_index():
 
 
 def test_a_recorded_row_reproduces_its_run(tmp_path):
-    """The seed and the initial pose in the CSV are enough to rerun a trial with run_method."""
+    """The seed and the initial pose in the CSV are enough to rerun a trial with run_method
+    (exactly for the trial engine's row, to the engines' rounding for the default batch engine's)."""
     from sensiservo.sim.experiment import run_method, summary_row
 
     cfg = cp.CampaignConfig(trials=2, seed=5, methods=("proposed", "ibvs"), focal_pct=(-3.0, 3.0), hand_eye_mm=2.0)
-    rows = run_api(cfg, tmp_path / "c")
-    r = next(r for r in rows if r["trial"] == 1 and r["method"] == "ibvs")
-    sc = Scenario.model_validate(
-        {
-            "initial": {"offset_mm_deg": [r[k] for k in ("dx_mm", "dy_mm", "dz_mm", "drx_deg", "dry_deg", "drz_deg")]},
-            "errors": {"focal_pct": r["focal_pct"], "principal_point_px": [r["pp_u_px"], r["pp_v_px"]], "hand_eye_mm": [r["he_x_mm"], r["he_y_mm"], r["he_z_mm"]], "hand_eye_deg": [r["he_rx_deg"], r["he_ry_deg"], r["he_rz_deg"]]},
-        }
-    )
-    s = summary_row(run_method("ibvs", sc, seed=r["seed"]))
-    assert (s["converged"], s["steps"], s["stop_reason"]) == (r["converged"], r["steps"], r["stop_reason"])
-    assert [s["final_error"][k] for k in POSE_ERROR_KEYS] == [r[f"err_{k}"] for k in POSE_ERROR_KEYS]
+    for engine in ("trial", "batch"):
+        rows = run_api(cfg, tmp_path / engine, engine=engine)
+        r = next(r for r in rows if r["trial"] == 1 and r["method"] == "ibvs")
+        sc = Scenario.model_validate(
+            {
+                "initial": {"offset_mm_deg": [r[k] for k in ("dx_mm", "dy_mm", "dz_mm", "drx_deg", "dry_deg", "drz_deg")]},
+                "errors": {"focal_pct": r["focal_pct"], "principal_point_px": [r["pp_u_px"], r["pp_v_px"]], "hand_eye_mm": [r["he_x_mm"], r["he_y_mm"], r["he_z_mm"]], "hand_eye_deg": [r["he_rx_deg"], r["he_ry_deg"], r["he_rz_deg"]]},
+            }
+        )
+        s = summary_row(run_method("ibvs", sc, seed=r["seed"]))
+        assert (s["converged"], s["steps"], s["stop_reason"]) == (r["converged"], r["steps"], r["stop_reason"]), engine
+        ours = [s["final_error"][k] for k in POSE_ERROR_KEYS]
+        recorded = [r[f"err_{k}"] for k in POSE_ERROR_KEYS]
+        assert ours == recorded if engine == "trial" else ours == pytest.approx(recorded, rel=1e-9, abs=1e-9), engine
 
 
 # -- backends --------------------------------------------------------------------------------------
