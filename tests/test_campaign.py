@@ -94,21 +94,25 @@ def test_trial_depends_only_on_seed_and_index():
 
 
 def test_a_recorded_row_reproduces_its_run(tmp_path):
-    """The seed and the initial pose in the CSV are enough to rerun a trial with run_method."""
+    """The seed and the initial pose in the CSV are enough to rerun a trial with run_method
+    (exactly for the trial engine's row, to the engines' rounding for the default batch engine's)."""
     from sensiservo.sim.experiment import run_method, summary_row
 
     cfg = cp.CampaignConfig(trials=2, seed=5, methods=("proposed", "ibvs"), focal_pct=(-3.0, 3.0), hand_eye_mm=2.0)
-    rows = run_api(cfg, tmp_path / "c")
-    r = next(r for r in rows if r["trial"] == 1 and r["method"] == "ibvs")
-    sc = Scenario.model_validate(
-        {
-            "initial": {"offset_mm_deg": [r[k] for k in ("dx_mm", "dy_mm", "dz_mm", "drx_deg", "dry_deg", "drz_deg")]},
-            "errors": {"focal_pct": r["focal_pct"], "principal_point_px": [r["pp_u_px"], r["pp_v_px"]], "hand_eye_mm": [r["he_x_mm"], r["he_y_mm"], r["he_z_mm"]], "hand_eye_deg": [r["he_rx_deg"], r["he_ry_deg"], r["he_rz_deg"]]},
-        }
-    )
-    s = summary_row(run_method("ibvs", sc, seed=r["seed"]))
-    assert (s["converged"], s["steps"], s["stop_reason"]) == (r["converged"], r["steps"], r["stop_reason"])
-    assert [s["final_error"][k] for k in POSE_ERROR_KEYS] == [r[f"err_{k}"] for k in POSE_ERROR_KEYS]
+    for engine in ("trial", "batch"):
+        rows = run_api(cfg, tmp_path / engine, engine=engine)
+        r = next(r for r in rows if r["trial"] == 1 and r["method"] == "ibvs")
+        sc = Scenario.model_validate(
+            {
+                "initial": {"offset_mm_deg": [r[k] for k in ("dx_mm", "dy_mm", "dz_mm", "drx_deg", "dry_deg", "drz_deg")]},
+                "errors": {"focal_pct": r["focal_pct"], "principal_point_px": [r["pp_u_px"], r["pp_v_px"]], "hand_eye_mm": [r["he_x_mm"], r["he_y_mm"], r["he_z_mm"]], "hand_eye_deg": [r["he_rx_deg"], r["he_ry_deg"], r["he_rz_deg"]]},
+            }
+        )
+        s = summary_row(run_method("ibvs", sc, seed=r["seed"]))
+        assert (s["converged"], s["steps"], s["stop_reason"]) == (r["converged"], r["steps"], r["stop_reason"]), engine
+        ours = [s["final_error"][k] for k in POSE_ERROR_KEYS]
+        recorded = [r[f"err_{k}"] for k in POSE_ERROR_KEYS]
+        assert ours == recorded if engine == "trial" else ours == pytest.approx(recorded, rel=1e-9, abs=1e-9), engine
 
 
 # -- backends --------------------------------------------------------------------------------------
@@ -181,7 +185,7 @@ def test_a_method_that_raises_is_recorded_and_the_campaign_goes_on(tmp_path, mon
         return real(method, sc, **kw)
 
     monkeypatch.setattr(engines, "run_method", flaky)
-    rows = run_api(cfg, tmp_path / "c")
+    rows = run_api(cfg, tmp_path / "c", engine="trial")  # the per-trial engine's recording (run_method)
     assert len(rows) == 6 * 3
     bad = [r for r in rows if r["status"] != "ok"]
     assert [(r["trial"], r["method"]) for r in bad] == [(2, "ibvs")]
@@ -202,7 +206,7 @@ def die_on_trial_3(cfg, t):
 @pytest.mark.slow
 def test_killed_workers_lose_nothing(tmp_path):
     cfg = cp.CampaignConfig(trials=20, seed=4, mover="ideal")
-    ref = det(run_api(cfg, tmp_path / "ref", workers=1))
+    ref = det(run_api(cfg, tmp_path / "ref", workers=1, engine="trial"))  # the engine of the runs below
 
     # a worker killed from outside (os.kill) mid-campaign: the pool is rebuilt, the trials in flight re-run
     killed, pids_after = [], set()
@@ -214,11 +218,12 @@ def test_killed_workers_lose_nothing(tmp_path):
             killed.append(pid)
             os.kill(pid, signal.SIGKILL)
 
-    assert det(run_api(cfg, tmp_path / "kill", workers=2, on_trial=kill_once)) == ref
+    # (the per-trial engine: one trial per unit, so a crash is a trial's)
+    assert det(run_api(cfg, tmp_path / "kill", workers=2, on_trial=kill_once, engine="trial")) == ref
     assert killed and pids_after and killed[0] not in pids_after  # the other trials ran on new workers
 
     # a trial that kills its worker every time: recorded as failed, the rest complete
-    rows = det(run_api(cfg, tmp_path / "poison", workers=2, runner=die_on_trial_3))
+    rows = det(run_api(cfg, tmp_path / "poison", workers=2, runner=die_on_trial_3, engine="trial"))
     assert [r for r in rows if r["trial"] != 3] == [r for r in ref if r["trial"] != 3]
     dead = [r for r in rows if r["trial"] == 3]
     assert len(dead) == 3 and all(r["status"] == "failed" and r["error"].startswith("WorkerDied") for r in dead)
@@ -498,3 +503,86 @@ def test_grid_needs_the_rotation_study(tmp_path):
         r = CliRunner().invoke(app, ["campaign", "--trials", "1", *args, "--out", str(tmp_path / "o")])
         assert r.exit_code == 2 and needle in r.output, r.output
         assert not (tmp_path / "o").exists()
+
+
+# -- crash-safe results and a killed campaign at scale (issue 27) ------------------------------------
+def test_a_torn_last_line_is_no_row_and_is_not_duplicated_on_resume(tmp_path):
+    """A SIGKILL can cut the last write anywhere, even inside the last column (elapsed_s), where
+    the line still has every field and parses: only lines ending in a newline are rows."""
+    cfg = cp.CampaignConfig(trials=4, seed=8, methods=("proposed", "ibvs"), mover="ideal").validate()
+    ref = run_api(cfg, tmp_path / "ref")
+    whole = (tmp_path / "ref" / "results.csv").read_text().splitlines(keepends=True)  # header, then (trial, method) sorted
+    assert len(whole) == 1 + 4 * 2 and whole[7].startswith("3,") and ",proposed," in whole[7]
+    out = tmp_path / "c"
+    assert cp.open_campaign(cfg, out) == [0, 1, 2, 3]
+    cut = whole[7][: whole[7].rindex(",") + 4]  # trial 3's proposed row, cut 3 characters into elapsed_s
+    assert cut.count(",") == len(cp.CSV_FIELDS) - 1 and float(cut.rsplit(",", 1)[1]) >= 0  # every field, and it parses
+    kept = "".join(whole[:7])
+    path = out / "results.csv"
+    path.write_text(kept + whole[8] + cut)  # trial 3: its ibvs row whole, its proposed row torn
+    assert det(cp.read_results(path, cfg.methods)) == det(ref[:6])  # trial 3 is not complete
+    path.write_text(kept + whole[1][:-6])  # a torn copy of a recorded row
+    assert det(cp.read_results(path, cfg.methods)) == det(ref[:6])
+    path.write_text(kept + whole[8] + cut)
+    todo = cp.open_campaign(cfg, out, resume=True)
+    assert todo == [3] and path.read_text() == kept  # the torn tail and the incomplete trial dropped
+    cp.execute(cfg, out, todo)
+    got = cp.finalize(cfg, out)
+    assert det(got) == det(ref) and [r["trial"] for r in got] == [0, 0, 1, 1, 2, 2, 3, 3]
+
+
+KILL_N = 2000
+KILL_ARGS = ["--trials", str(KILL_N), "--seed", "27", "--methods", "proposed", "--mover", "ideal", "--batch-size", "100"]
+
+
+@pytest.fixture(scope="module")
+def kill_reference(tmp_path_factory):
+    """The uninterrupted campaign (serial, one unit per 1,000 trials)."""
+    cfg = cp.CampaignConfig(trials=KILL_N, seed=27, methods=("proposed",), mover="ideal")
+    return run_api(cfg, tmp_path_factory.mktemp("killref") / "c")
+
+
+@pytest.fixture
+def local_cluster():
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
+        yield c.scheduler_address
+
+
+def whole_rows_per_trial(path: Path) -> np.ndarray:
+    """How many whole lines each trial index has (the raw file, not the reader under test)."""
+    counts = np.zeros(KILL_N, int)
+    for line in path.read_text().splitlines(keepends=True)[1:]:
+        if line.endswith("\n"):
+            counts[int(line.split(",", 1)[0])] += 1
+    return counts
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["pool", "dask"])
+def test_a_killed_large_campaign_resumes_with_nothing_lost_or_duplicated(tmp_path, kill_reference, backend, request):
+    """2,000 trials on the default (batch) engine in units of 100, the client SIGKILLed mid-run
+    (its whole process group: no clean-up), resumed with --resume: every trial exactly once, the
+    rows of the uninterrupted campaign."""
+    where = ["--workers", "2"] if backend == "pool" else ["--scheduler", request.getfixturevalue("local_cluster")]
+    out = tmp_path / "c"
+    p = subprocess.Popen([sys.executable, "-m", "sensiservo.cli", "campaign", *KILL_ARGS, *where, "--quiet", "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while (not (out / "results.csv").exists() or len((out / "results.csv").read_bytes().splitlines()) < 301) and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        os.killpg(p.pid, signal.SIGKILL)
+        _, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == -signal.SIGKILL, stderr
+    left = whole_rows_per_trial(out / "results.csv")
+    assert left.max() == 1 and 300 <= left.sum() < KILL_N  # killed mid-run
+    r = cli("campaign", "--resume", "--out", str(out), *where, "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["trials"] == KILL_N
+    assert (whole_rows_per_trial(out / "results.csv") == 1).all()
+    _same_rows(cp.read_results(out / "results.csv", ("proposed",)), kill_reference)
