@@ -75,7 +75,7 @@ def test_without_visp_the_figure_is_none_with_a_reason(tmp_path):
 FAKE = {
     "proposed_step_us": 5.0, "proposed_step_us_reference": 200.0, "ibvs_step_us": 6.0, "ibvs_step_us_reference": 100.0,
     "batched_scene_step_us": 0.5, "batched_ibvs_scene_step_us": 2.0, "batched_hybrid_scene_step_us": 30.0, "batched_pbvs_scene_step_us": 40.0, "vision_frame_ms": 14.0, "vision_full_frame_ms": 40.0,
-    "render_frame_ms": 45.0, "feature_sim_steps_per_s": 3000.0, "batched_world_steps_per_s": 70000.0, "campaign_trials_per_min": 2000.0,
+    "render_frame_ms": 45.0, "feature_sim_steps_per_s": 3000.0, "batched_world_steps_per_s": 70000.0, "campaign_trials_per_min": 40000.0, "campaign_trial_engine_trials_per_min": 4000.0, "campaign_batch_speedup": 10.0,
     "mujoco_step_ms": 160.0, "mujoco_render_ms": 150.0, "mujoco_physics_ms": 10.0,
     "campaign_batch_ideal_trials_per_min": 40000.0, "mvtb_ibvs_step_us": None, "mvtb_version": None, "machine": "test machine, 2 cores", "cli_help_s": 0.2, "cli_cold_start_s": 1.0,
 }

@@ -17,7 +17,9 @@ render_frame_ms         rendering one 1626x1238 frame (homography, distortion, b
 feature_sim_steps_per_s the feature-level closed loop of one scene (``run_loop``: exact sensor
                         with 0.3 px noise, triangulation depth, ideal mover), servo steps per s
 campaign_trials_per_min ``sensiservo campaign`` defaults (feature level, UP6 arm, the paper's
-                        three methods, all cores), trials per minute
+                        three methods, all cores: the batched engine), trials per minute;
+                        ``campaign_trial_engine_trials_per_min`` the same on the per-trial
+                        engine in the same run, ``campaign_batch_speedup`` their ratio
 mujoco_step_ms          one step of the paper's proposed run in the MuJoCo world (step mode,
                         images): MuJoCo's rendering of the 1626x1238 frame with the lens
                         distortion, blur and noise, plus the physics until the arm settles
@@ -83,6 +85,8 @@ KEYS = (
     "render_frame_ms",
     "feature_sim_steps_per_s",
     "campaign_trials_per_min",
+    "campaign_trial_engine_trials_per_min",
+    "campaign_batch_speedup",
     "mujoco_step_ms",
     "visp_ibvs_step_us",
     "cli_cold_start_s",
@@ -328,8 +332,10 @@ def campaign_time(cfg, **execute_kw) -> tuple[float, int]:
 
 
 def campaign_rate(trials: int = 300, workers: int | None = None) -> dict[str, float]:
-    """Trials per minute of ``sensiservo campaign`` defaults, and of the batched engine
-    (``--mover ideal --engine batch``, one process)."""
+    """Trials per minute of ``sensiservo campaign`` defaults (feature level, the UP6 arm, the
+    paper's three methods, every core: the batched engine), of the same campaign on the per-trial
+    engine in the same run (``--engine trial``, a fifth of the trials) and their ratio, and of the
+    batched engine with the ideal mover (proposed, ibvs, one process)."""
 
     workers = workers or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     warm = cp.CampaignConfig(trials=1)
@@ -338,8 +344,13 @@ def campaign_rate(trials: int = 300, workers: int | None = None) -> dict[str, fl
     def rate(cfg, **kw) -> float:
         return 60.0 * cfg.trials / campaign_time(cfg, **kw)[0]
 
+    n_batch = max(2 * workers, 20 * trials)  # a pool start-up (imports, ~2 s) amortised as in a real campaign
+    batch = rate(cp.CampaignConfig(trials=n_batch), workers=workers, batch_size=max(1, n_batch // (2 * workers)))
+    per_trial = rate(cp.CampaignConfig(trials=max(workers, trials // 5)), workers=workers, engine="trial")
     return {
-        "campaign_trials_per_min": rate(cp.CampaignConfig(trials=trials), workers=workers),
+        "campaign_trials_per_min": batch,
+        "campaign_trial_engine_trials_per_min": per_trial,
+        "campaign_batch_speedup": batch / per_trial,
         "campaign_batch_ideal_trials_per_min": rate(cp.CampaignConfig(trials=5 * trials, mover="ideal", methods=("proposed", "ibvs")), engine="batch"),
     }
 
