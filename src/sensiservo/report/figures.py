@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 
 from .records import RunRecord  # noqa: E402
 
-__all__ = ["plot_run", "plot_comparison"]
+__all__ = ["plot_run", "plot_comparison", "run_figure_jobs", "draw_jobs"]
 
 POINT_NAMES = "ABCD"
 COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red"]
@@ -107,15 +107,54 @@ def plot_trajectory(rec: RunRecord, path: Path) -> Path:
     return _save(fig, path, left=0.02, right=0.92, bottom=0.04, top=0.94)
 
 
-def plot_run(rec: RunRecord, out: Path) -> list[Path]:
+def run_figure_jobs(rec: RunRecord, out: Path) -> list:
+    """The figures of one run as zero-argument jobs (each draws and writes one file)."""
     out.mkdir(parents=True, exist_ok=True)
     m = rec.method.replace(".", "")
     return [
-        plot_features(rec, out / f"{m}_features.png"),
-        plot_depths(rec, out / f"{m}_depths.png"),
-        plot_errors(rec, out / f"{m}_errors.png"),
-        plot_trajectory(rec, out / f"{m}_trajectory.png"),
+        lambda: plot_features(rec, out / f"{m}_features.png"),
+        lambda: plot_depths(rec, out / f"{m}_depths.png"),
+        lambda: plot_errors(rec, out / f"{m}_errors.png"),
+        lambda: plot_trajectory(rec, out / f"{m}_trajectory.png"),
     ]
+
+
+def plot_run(rec: RunRecord, out: Path) -> list[Path]:
+    return [job() for job in run_figure_jobs(rec, out)]
+
+
+def draw_jobs(jobs: list) -> None:
+    """Run figure jobs, every second one in a forked child process when the machine has a second
+    core: Agg draws one figure on one core, and the five figures of ``sensiservo run`` took ~0.9 s
+    of its 1.8 s (issue 22). Serial without ``os.fork``, on one core, or when other threads run
+    (a fork copies only the calling thread). A job that fails in the child raises here."""
+    import os  # noqa: I001  (fork and threads: only here)
+    import threading
+    import traceback
+
+    if len(jobs) < 2 or not hasattr(os, "fork") or (os.cpu_count() or 1) < 2 or threading.active_count() > 1:
+        for job in jobs:
+            job()
+        return
+    theirs, mine = jobs[0::2], jobs[1::2]
+    pid = os.fork()
+    if pid == 0:  # the child: its jobs, then out without running the parent's exit handlers
+        code = 0
+        try:
+            for job in theirs:
+                job()
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+        finally:
+            os._exit(code)
+    try:
+        for job in mine:
+            job()
+    finally:
+        _, status = os.waitpid(pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError("a figure failed in the drawing process (its traceback is on stderr)")
 
 
 def plot_comparison(recs: list[RunRecord], path: Path) -> Path:

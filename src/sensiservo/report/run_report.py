@@ -18,7 +18,7 @@ from ..sim.scenario import Scenario
 from ..sim.scene import PAPER_DESIRED_CORNERS, POSE_ERROR_KEYS
 from . import page as pg
 from .animation import write_animation
-from .figures import plot_comparison, plot_run
+from .figures import draw_jobs, plot_comparison, run_figure_jobs
 from .records import RunRecord, record_run, write_log_csv
 from .run_views import annotated_frames, imwrite, write_desired_view, write_first_final
 
@@ -135,9 +135,8 @@ def write_outputs(out: Path, sc, runs, summary, features_only: bool = True, move
     ``log.csv``, ``summary.json`` and, with ``report``, the camera images, animations and ``report.html``."""
     out.mkdir(parents=True, exist_ok=True)
     recs = [record_run(r.method, r.result, sc.rectangle(), sc.true_camera(), r.T_desired, r.T_ec, r.T_bt) for r in runs]
-    for rec in recs:
-        plot_run(rec, out)
-    plot_comparison(recs, out / "comparison.png")
+    # the comparison first: the largest figure goes to the drawing child (draw_jobs)
+    draw_jobs([lambda: plot_comparison(recs, out / "comparison.png"), *[job for rec in recs for job in run_figure_jobs(rec, out)]])
     write_log_csv(recs, out / "log.csv")
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if report:
