@@ -12,7 +12,10 @@ the 4 cyclic labellings. A result more than ``--wrong-px`` from the reference is
 wrong, not as found. The nominal camera of the image size is used (``vision.nominal``): the
 corners do not depend on it.
 
-    python scripts/vision_real.py [--step 1] [--reference dots|visp]
+Each table is given per split (``eval.mire2``): ``development`` (frames 1-250: the finder's
+parameters are chosen there) and ``validation`` (frames 251-501: reported, never tuned on).
+
+    python scripts/vision_real.py [--step 1] [--reference dots|visp] [--split development|validation]
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import numpy as np
 
 from sensiservo.eval.data import DataMissing
 from sensiservo.eval.metrics import cyclic_corner_offsets
-from sensiservo.eval.mire2 import frame_class, mire2
+from sensiservo.eval.mire2 import frame_class, mire2, split_of
 from sensiservo.vision.extract import extract
 from sensiservo.vision.nominal import nominal_camera
 
@@ -43,6 +46,7 @@ def main() -> None:
     ap.add_argument("--step", type=int, default=1, help="every n-th frame")
     ap.add_argument("--wrong-px", type=float, default=3.0)
     ap.add_argument("--reference", choices=sorted(REFS), default="dots", help="the reference corners measured against")
+    ap.add_argument("--split", choices=("development", "validation"), help="only this split's frames")
     a = ap.parse_args()
     try:
         data = mire2()
@@ -52,11 +56,14 @@ def main() -> None:
     # the frame classes are always judged at the dot reference's corners (it exists in clutter
     # frames too), so both references split the frames alike
     dots = json.loads(REFS["dots"].read_text())["frames"]
-    outcome: dict[str, collections.Counter] = collections.defaultdict(collections.Counter)
-    errs: dict[str, list] = collections.defaultdict(list)
-    offs: dict[str, list] = collections.defaultdict(list)  # finder - reference, (4, 2) a frame
+    outcome: dict[tuple[str, str], collections.Counter] = collections.defaultdict(collections.Counter)
+    errs: dict[tuple[str, str], list] = collections.defaultdict(list)
+    offs: dict[tuple[str, str], list] = collections.defaultdict(list)  # finder - reference, (4, 2) a frame
     for key, corners in sorted(ref.items()):
         if corners is None or int(key) % a.step:
+            continue
+        split = split_of(key)
+        if a.split and split != a.split:
             continue
         g = cv2.imread(str(data / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
         r = np.asarray(corners)
@@ -68,25 +75,23 @@ def main() -> None:
             d = cyclic_corner_offsets(ex.corners_px, r)
             e = np.linalg.norm(d, axis=1)
             res = "wrong" if e.max() > a.wrong_px else "found"
+        for group in ((split, "all"), (split, cls), ("all", "all"), ("all", cls)):
+            outcome[group][res] += 1
             if res == "found":
-                errs["all"].append(e)
-                errs[cls].append(e)
-                offs["all"].append(d)
-                offs[cls].append(d)
-        outcome["all"][res] += 1
-        outcome[cls][res] += 1
-    for cls in ("all", "isolated", "clutter"):
-        o = +outcome[cls]
-        n = sum(o.values())
-        if not n:
-            continue
-        print(f"mire-2, {cls}: {n} frames with a {a.reference} reference; " + ", ".join(f"{k} {v} ({v / n:.0%})" for k, v in o.most_common()))
-        if errs[cls]:
-            e = np.concatenate(errs[cls])
-            print(f"  corner error vs reference (found frames): median {np.median(e):.3f} px, p90 {np.percentile(e, 90):.3f} px, max {e.max():.3f} px")
-            m = np.mean(offs[cls], axis=0)
-            print("  mean offset finder - reference (dx, dy) per reference corner: " + ", ".join(f"({x:+.2f}, {y:+.2f})" for x, y in m))
-
+                errs[group].append(e)
+                offs[group].append(d)
+    for split in ("development", "validation", "all"):
+        for cls in ("all", "isolated", "clutter"):
+            o = +outcome[split, cls]
+            n = sum(o.values())
+            if not n:
+                continue
+            print(f"mire-2 {split}, {cls}: {n} frames with a {a.reference} reference; " + ", ".join(f"{k} {v} ({v / n:.0%})" for k, v in o.most_common()))
+            if errs[split, cls]:
+                e = np.concatenate(errs[split, cls])
+                print(f"  corner error vs reference (found frames): median {np.median(e):.3f} px, p90 {np.percentile(e, 90):.3f} px, max {e.max():.3f} px")
+                m = np.mean(offs[split, cls], axis=0)
+                print("  mean offset finder - reference (dx, dy) per reference corner: " + ", ".join(f"({x:+.2f}, {y:+.2f})" for x, y in m))
 
 if __name__ == "__main__":
     main()

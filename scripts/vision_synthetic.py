@@ -5,13 +5,17 @@ package visp-images-data), per condition. The evaluation is ``eval.metrics``'s, 
 ``tests/test_composite.py`` asserts.
 
     PYTHONPATH=src python scripts/vision_synthetic.py [--n 200] [--seed 0] [--size 320x240]
+    PYTHONPATH=src python scripts/vision_synthetic.py --split development|validation|both [--finder-only]
+
+``--split``: the seeds of ``eval.composite.SPLITS`` (development 0-99: the finder's parameters
+are chosen there; validation 100-199: reported, never tuned on), one table per split.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from sensiservo.eval.composite import CONDITIONS, PhotosMissing, photos_available
+from sensiservo.eval.composite import CONDITIONS, SPLITS, PhotosMissing, photos_available
 from sensiservo.eval.metrics import (
     Stats,
     evaluate_finder,
@@ -46,18 +50,27 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="first seed (seeds seed .. seed + n - 1)")
     ap.add_argument("--size", default="320x240", help="W x H px")
     ap.add_argument("--examples", type=int, default=6, help="seeds listed per failure kind")
+    ap.add_argument("--split", choices=(*SPLITS, "both"), help="the seeds of a split (instead of --seed/--n)")
+    ap.add_argument("--finder-only", action="store_true", help="only the rectangle finder, no markers")
     a = ap.parse_args()
     if not photos_available():
         raise SystemExit(str(PhotosMissing("the background photographs are missing: apt-get install visp-images-data")))
     size = tuple(int(v) for v in a.size.lower().split("x"))
-    seeds = range(a.seed, a.seed + a.n)
-    for cond in CONDITIONS:
-        _report(evaluate_finder(cond, seeds, size), a.examples)
-    for cond in ("isolated", "hard"):
-        _report(evaluate_markers(cond, seeds, size), a.examples)
-    for cond in CONDITIONS:
-        _report(false_markers(cond, seeds, size), a.examples)
-
+    if a.split is None:
+        runs = [("", range(a.seed, a.seed + a.n))]
+    else:
+        runs = [(f"{name} ", SPLITS[name]) for name in (SPLITS if a.split == "both" else (a.split,))]
+    for name, seeds in runs:
+        if name:
+            print(f"== {name}(seeds {seeds.start}-{seeds.stop - 1})")
+        for cond in CONDITIONS:
+            _report(evaluate_finder(cond, seeds, size), a.examples)
+        if a.finder_only:
+            continue
+        for cond in ("isolated", "hard"):
+            _report(evaluate_markers(cond, seeds, size), a.examples)
+        for cond in CONDITIONS:
+            _report(false_markers(cond, seeds, size), a.examples)
 
 if __name__ == "__main__":
     main()

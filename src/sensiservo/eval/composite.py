@@ -53,6 +53,9 @@ from .data import DataMissing, visp_images, visp_images_root
 
 __all__ = [
     "CONDITIONS",
+    "DEVELOPMENT_SEEDS",
+    "VALIDATION_SEEDS",
+    "SPLITS",
     "TARGETS",
     "PHOTOS",
     "PhotosMissing",
@@ -77,6 +80,11 @@ PHOTOS: tuple[str, ...] = (
     "ellipse-1/image.0040.pgm",
 )
 CONDITIONS = ("isolated", "clutter", "hard")
+# the finder's parameters are chosen on the development seeds and reported on the validation
+# seeds, never tuned on (docs/vision.md, "Synthetic photographs")
+DEVELOPMENT_SEEDS = range(0, 100)
+VALIDATION_SEEDS = range(100, 200)
+SPLITS = {"development": DEVELOPMENT_SEEDS, "validation": VALIDATION_SEEDS}
 TARGETS = ("rectangle", "marker")
 BORDER_MARGIN_PX = 6.0  # every target corner this far inside the image (the finder refuses < 5 px)
 ISOLATED_CLEAR_PX = 6.0  # "isolated": the card's margin in the image, at least, on every side

@@ -1,6 +1,10 @@
 """ViSP's real ``mire-2`` sequence (497 frames, 384 x 288): where it is (:func:`.data.mire2`) and
 how its frames are split for the measured numbers (:func:`frame_class`), the one split that
 ``scripts/vision_real.py``, ``scripts/mire2_visp_reference.py`` and ``tests/test_real_photos.py`` use.
+
+The finder's and the edge tracker's parameters are chosen on the *development* frames
+(:data:`DEVELOPMENT_FRAMES`, 1-250) and reported on the *validation* frames
+(:data:`VALIDATION_FRAMES`, 251-501), never tuned on (docs/vision.md).
 """
 
 from __future__ import annotations
@@ -11,7 +15,20 @@ import numpy as np
 from ..vision.quad import outward_normals
 from .data import mire2
 
-__all__ = ["frame_class", "mire2"]
+__all__ = ["DEVELOPMENT_FRAMES", "VALIDATION_FRAMES", "frame_class", "mire2", "split_of"]
+
+DEVELOPMENT_FRAMES = range(1, 251)  # frame numbers the parameters are chosen on
+VALIDATION_FRAMES = range(251, 502)  # frame numbers they are reported on, never tuned on
+
+
+def split_of(frame: int | str) -> str:
+    """``"development"`` or ``"validation"``: the split of mire-2's frame number ``frame``."""
+    k = int(frame)
+    if k in DEVELOPMENT_FRAMES:
+        return "development"
+    if k in VALIDATION_FRAMES:
+        return "validation"
+    raise ValueError(f"split_of: mire-2 has no frame {frame!r} (frames {DEVELOPMENT_FRAMES.start}-{VALIDATION_FRAMES.stop - 1})")
 
 
 def frame_class(gray: np.ndarray, corners: np.ndarray, d_px: float = 4.0, step_gray: float = 40.0) -> str:

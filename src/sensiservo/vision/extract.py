@@ -14,6 +14,16 @@ own frozen parameters:
 4. **tracking** (``vision.tracking``, :class:`TrackParams`): :func:`track`, the closed loop's
    local search around predicted corners instead of detection.
 
+**The policy in one place.** :class:`ExtractParams` holds every value the finder uses: the
+stage objects above and :class:`PassParams` (how the refinement passes differ). Its defaults
+are what runs, chosen on the development split (mire-2 frames 1-250, synthetic seeds 0-99;
+docs/vision.md, "The finder's policy"). The refinement passes are the named presets of
+:meth:`ExtractParams.preset` (``"coarse"``: every candidate's check; ``"full"``: the chosen
+one's; ``"tracking"``: the local search's), the detection's second searches those of
+:meth:`ExtractParams.detect_preset` (``"full_resolution"``, ``"fallback"``). Every acceptance
+check is a named function returning ``None`` or a typed :class:`~.rejection.Rejection`
+(``refine.check_*``, ``identity.check_*``); the reason strings are their messages.
+
 The final lines come from the refinement, never from a contour. When the target is not
 found, is partly out of view, or the result is inconsistent, ``found`` is False and
 ``reason`` says why (it starts with a code: ``not_found``, ``partly_out_of_view``, ``lost``,
@@ -34,14 +44,20 @@ from ..features import RECTANGLE_AREAS, FeatureSet
 from .camera import Camera
 from .detect import Candidate, DetectParams, Detection, detect
 from .gray import to_gray
-from .identity import IdentityParams, shape_mismatch, cut_off_target, dark_share, frames_around, label_shift, rank
+from .identity import IdentityParams, check_cut_off, check_darkness, check_dark_share, check_in_view, check_shape, dark_share, frames_around, label_shift, rank
 from .overlay import draw_overlay
 from .quad import poly_area
 from .refine import Refined, RefineParams, refine
+from .rejection import Check, Rejection
 from .tracking import TrackParams, local_search
 
 __all__ = [
     "ExtractParams",
+    "PassParams",
+    "PRESETS",
+    "DETECT_PRESETS",
+    "Check",
+    "Rejection",
     "DetectParams",
     "RefineParams",
     "IdentityParams",
@@ -53,22 +69,39 @@ __all__ = [
     "draw_overlay",
 ]
 
-_STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams}
-# the extractor's edges are tested by their local contrast (a side of a real target is often
-# bordered by a thin light margin and then dark clutter: ``RefineParams.local_contrast_px``),
-# may be partly hidden by dark clutter (``min_seen_support``), and are straight (``max_bow_px``:
-# the tangent quadrilateral of a dark disc is no target; 1.5 % of a side allows an
-# uncalibrated lens's bend)
-_STAGE_DEFAULTS = {
-    "refine": RefineParams(
-        local_contrast_px=3.0, edge_model="either", max_strip_share=0.15, max_rms_px=1.5, max_bow_px=0.5, max_bow_frac=0.015, min_seen_support=0.4
-    )
-}
+@dataclass(frozen=True)
+class PassParams:
+    """How the refinement passes of :func:`extract` differ from :class:`RefineParams` (the
+    presets of :meth:`ExtractParams.preset`; the local search's are :class:`TrackParams`)."""
+
+    # "coarse", the check of every candidate: sparser profiles, a RANSAC start and one more
+    # pass (a candidate's corners are a few px off), long enough to reach the edges from a
+    # reduced search's corners; no light-strip test (the full refinement of the chosen one
+    # has it, and falls back to the next candidate)
+    coarse_step_px: float = 4.0  # profile spacing, at least
+    coarse_iterations: int = 2
+    coarse_reach_px: float = 4.0  # the profiles' half-length, at least this ...
+    coarse_reach_per_scale_px: float = 4.0  # ... + this x the reduction of the search
+    # "full", the chosen candidate's refinement: it starts from the coarse lines (already
+    # within a few tenths of a px), so at most this many passes, without a RANSAC start
+    full_iterations: int = 1
+
+    def __post_init__(self) -> None:
+        if self.coarse_step_px <= 0 or self.coarse_reach_px <= 0 or self.coarse_reach_per_scale_px < 0:
+            raise ValueError("PassParams: coarse_step_px and coarse_reach_px must be > 0, coarse_reach_per_scale_px >= 0")
+        if self.coarse_iterations < 1 or self.full_iterations < 1:
+            raise ValueError("PassParams: coarse_iterations and full_iterations must be >= 1")
+
+
+_STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams, "passes": PassParams}
+PRESETS = ("full", "coarse", "tracking")  # the refinement passes (:meth:`ExtractParams.preset`)
+DETECT_PRESETS = ("full_resolution", "fallback")  # the second searches (:meth:`ExtractParams.detect_preset`)
 
 
 @dataclass(frozen=True, init=False)
 class ExtractParams:
-    """Tuning of :func:`extract` and :func:`track`: one frozen parameter object per stage.
+    """The finder's policy: every value :func:`extract` and :func:`track` use, one frozen
+    parameter object per stage (and :class:`PassParams`). The defaults are what runs.
 
     Besides the stage objects, every stage parameter may be given by name; it goes to every
     stage that has it (``min_side_px``, ``min_corner_angle_deg`` and ``min_contrast_gray`` are
@@ -85,6 +118,7 @@ class ExtractParams:
     refine: RefineParams
     identity: IdentityParams
     track: TrackParams
+    passes: PassParams
 
     def __init__(
         self,
@@ -92,29 +126,75 @@ class ExtractParams:
         refine: RefineParams | None = None,
         identity: IdentityParams | None = None,
         track: TrackParams | None = None,
+        passes: PassParams | None = None,
         **by_name,
     ) -> None:
-        given = {"detect": detect, "refine": refine, "identity": identity, "track": track}
+        given = {"detect": detect, "refine": refine, "identity": identity, "track": track, "passes": passes}
         known = set()
         for stage, cls in _STAGES.items():
             names = {f.name for f in dataclasses.fields(cls)}
             known |= names
-            obj = given[stage] if given[stage] is not None else _STAGE_DEFAULTS.get(stage, cls())
+            obj = given[stage] if given[stage] is not None else cls()
             own = {k: v for k, v in by_name.items() if k in names}
             object.__setattr__(self, stage, dataclasses.replace(obj, **own) if own else obj)
         unknown = sorted(set(by_name) - known)
         if unknown:
             raise TypeError(f"ExtractParams: unknown parameter(s) {', '.join(unknown)}")
 
+    def preset(self, name: str, scale: int = 1) -> RefineParams:
+        """The refinement of one pass, from :attr:`refine` and :attr:`passes`:
+
+        - ``"coarse"``: the check of every candidate (of a search ``scale`` times reduced);
+        - ``"full"``: the full refinement of the chosen candidate;
+        - ``"tracking"``: the local search's (``vision.tracking``: it knows which quadrilateral
+          is the target, the prediction, so no light-strip or bow test).
+
+        >>> p = ExtractParams()
+        >>> c = p.preset("coarse", scale=2)
+        >>> c.sample_step_px, c.refine_iterations, c.max_strip_share, c.profile_halfwidth_px
+        (4.0, 2, None, 12.0)
+        >>> p.preset("full").refine_iterations, p.preset("tracking").max_bow_px
+        (1, None)
+        """
+        return _preset(self, name, int(scale))
+
+    def detect_preset(self, name: str) -> DetectParams:
+        """The detection of :func:`extract`'s second searches: ``"full_resolution"`` (a reduced
+        search found nothing that holds) or ``"fallback"`` (the other line detector,
+        ``DetectParams.fallback_segments``, when nothing found with the first holds)."""
+        if name == "full_resolution":
+            return dataclasses.replace(self.detect, max_detect_px=None)
+        if name == "fallback":
+            if self.detect.fallback_segments is None:
+                raise ValueError("ExtractParams.detect_preset: no 'fallback' (DetectParams.fallback_segments is None)")
+            return dataclasses.replace(self.detect, segments=self.detect.fallback_segments, fallback_segments=None)
+        raise ValueError(f"ExtractParams.detect_preset: unknown preset {name!r}; choose from {', '.join(DETECT_PRESETS)}")
+
+
+@functools.lru_cache(maxsize=32)
+def _preset(p: ExtractParams, name: str, scale: int) -> RefineParams:
+    rp, pp = p.refine, p.passes
+    if name == "coarse":
+        reach = max(rp.profile_halfwidth_px, pp.coarse_reach_per_scale_px * scale + pp.coarse_reach_px)
+        return dataclasses.replace(rp, sample_step_px=max(pp.coarse_step_px, rp.sample_step_px), refine_iterations=pp.coarse_iterations, max_strip_share=None, profile_halfwidth_px=reach)
+    if name == "full":
+        return dataclasses.replace(rp, refine_iterations=pp.full_iterations) if rp.refine_iterations > pp.full_iterations else rp
+    if name == "tracking":
+        return dataclasses.replace(rp, max_strip_share=None, max_bow_px=None)
+    raise ValueError(f"ExtractParams.preset: unknown preset {name!r}; choose from {', '.join(PRESETS)}")
+
 
 _DEFAULT = ExtractParams()
+_AT_BORDER = "corner near or beyond the border"  # a candidate's rejection (``check_in_view``), left out of the reason
 
 
 @dataclass
 class Extraction:
     """The result of :func:`extract` or :func:`track`. When ``found`` is False every feature
     field is None and ``reason`` says why; ``diagnostics`` holds intermediate numbers either
-    way. ``fallback``: :func:`track`'s local search failed and this is :func:`extract`'s result."""
+    way. ``fallback``: :func:`track`'s local search failed and this is :func:`extract`'s result.
+    ``rejection``: the typed acceptance check behind ``reason`` (``rejection.kind``), when a
+    check of the chosen quadrilateral decided it."""
 
     found: bool
     reason: str | None
@@ -124,6 +204,7 @@ class Extraction:
     area: float | None  # FeatureSet.area_values()[0]
     diagnostics: dict = field(default_factory=dict)
     fallback: bool = False
+    rejection: Rejection | None = None  # when not found: the failed acceptance check, if one decided it
 
 
 def extract(
@@ -149,7 +230,7 @@ def extract(
     search = _search(gray, gray_f, camera, p, p.detect)
     if not search[1] and search[0].diagnostics.get("detect_scale", 1) > 1:
         # the reduced search found nothing that holds: search the full resolution
-        search = _search(gray, gray_f, camera, p, dataclasses.replace(p.detect, max_detect_px=None))
+        search = _search(gray, gray_f, camera, p, p.detect_preset("full_resolution"))
     ex = _choose(*search, gray_f, camera, p, previous, reference, t_start)
     hidden = ex.found and ex.diagnostics["hidden_sides"] > 0
     if (ex.found and not hidden) or p.detect.fallback_segments in (None, p.detect.segments):
@@ -158,7 +239,7 @@ def extract(
     # probabilistic Hough transform's walk along a line clears the edge pixels of the sides it
     # crosses, so a clear side may get no segment; LSD grows its segments from the gradient
     # orientation, but proposes more quadrilaterals and costs more on texture: the second search)
-    dp = dataclasses.replace(p.detect, segments=p.detect.fallback_segments, fallback_segments=None)
+    dp = p.detect_preset("fallback")
     again = _choose(*_search(gray, gray_f, camera, p, dp), gray_f, camera, p, previous, reference, t_start)
     again.diagnostics["fallback_segments"] = dp.segments
     if hidden and not (again.found and again.diagnostics["hidden_sides"] == 0):
@@ -196,53 +277,44 @@ def _choose(
     if previous is None:
         # a quadrilateral round a clearly darker verified one is its frame (a grey card on a
         # white wall, a box's light face): the darker one inside is the target
-        frames = frames_around(quads_px, [r.inside_gray for _, r in verified], [r.outside_gray for _, r in verified])
+        frames = frames_around(quads_px, [r.inside_gray for _, r in verified], [r.outside_gray for _, r in verified], ip.frame_contrast_share)
         verified = [v for k, v in enumerate(verified) if k not in frames]
         quads_px = [uv for k, uv in enumerate(quads_px) if k not in frames]
     # the ranking weight: the edge evidence, and how much of the inside is dark
-    shares = [dark_share(gray_f, uv, r.inside_gray, r.outside_gray) for uv, (_, r) in zip(quads_px, verified)]
-    weights = [r.edge_weight() * ds for ds, (_, r) in zip(shares, verified)]
+    shares = [dark_share(gray_f, uv, r.inside_gray, r.outside_gray, ip.dark_share_grid) for uv, (_, r) in zip(quads_px, verified)]
+    weights = [r.edge_weight(ip.falling_edge_weight) * ds for ds, (_, r) in zip(shares, verified)]
     order = rank([r.corners_xy for _, r in verified], camera, previous, ip, weights)
-    if ip.min_dark_share is not None and previous is None:
-        order = [k for k in order if shares[k] >= ip.min_dark_share]
+    if previous is None:
+        order = [k for k in order if check_dark_share(shares[k], ip) is None]
     if previous is not None and verified and not order:
         if cut or cut_quads:
             return _fail("partly_out_of_view: no candidate near the previous features, a dark region touches the border", diag, t_start)
         return _fail("lost: no candidate near the previous features (max_jump_frac)", diag, t_start)
-    last_why = None
-    # the full refinement starts from the coarse lines (already within a few tenths of a px):
-    # one pass, no RANSAC start
-    full = dataclasses.replace(p.refine, refine_iterations=1) if p.refine.refine_iterations > 1 else p.refine
+    last_why: Refined | None = None
+    full = p.preset("full")  # from the coarse lines: no RANSAC start
     failed: list[np.ndarray] = []
     for k in order:
         cand, coarse_r = verified[k]
-        if ip.skip_around_failed and any(_covers(quads_px[k], q) for q in failed):
+        if ip.skip_around_failed and any(_covers(quads_px[k], q, ip.cover_share, ip.cover_growth) for q in failed):
             # a quadrilateral round a better-ranked one that failed is that one merged with a
             # neighbour (or its frame): not a fallback
             continue
         r = refine(gray_f, camera, quads_px[k], full, ransac=False)
         if not r.ok:
-            last_why = r.why
+            last_why = r
             failed.append(quads_px[k])
             continue
         corners_px = camera.project(r.corners_xy)
-        inside = camera.in_image(corners_px, ip.border_margin_px)
-        if not np.all(inside):
-            bad = ", ".join(f"({u:.1f}, {v:.1f})" for u, v in corners_px[~inside])
-            return _fail(
-                f"partly_out_of_view: corner(s) at {bad} px outside the image or within "
-                f"{ip.border_margin_px:g} px of its border",
-                diag,
-                t_start,
-            )
-        if previous is None and (why := cut_off_target(poly_area(corners_px), r.inside_gray, r.outside_gray, cut, ip)):
-            return _fail(f"partly_out_of_view: {why}", diag, t_start)
+        if (why := check_in_view(corners_px, camera, ip)) is not None:
+            return _fail(f"partly_out_of_view: {why}", diag, t_start, why)
+        if previous is None and (why := check_cut_off(poly_area(corners_px), r.inside_gray, r.outside_gray, cut, ip)) is not None:
+            return _fail(f"partly_out_of_view: {why}", diag, t_start, why)
         diag["hidden_sides"] = int(np.sum(r.support < full.min_support))
         return _success(r, cand, camera, previous, diag, t_start, reference)
 
     if last_why is not None:
-        return _fail(f"inconsistent: the refined edges failed ({last_why})", diag, t_start)
-    best = next((w for w in rejected if w != "corner near or beyond the border"), None)
+        return _fail(f"inconsistent: the refined edges failed ({last_why.why})", diag, t_start, last_why.rejection)
+    best = next((w for w in rejected if w != _AT_BORDER), None)
     if cut or cut_quads:
         flaw = f" (the best-ranked candidate in view: {best})" if best else ""
         return _fail(f"partly_out_of_view: the dark quadrilateral touches the image border{flaw}", diag, t_start)
@@ -253,7 +325,7 @@ def _choose(
     return _fail("not_found: no dark quadrilateral in the image", diag, t_start)
 
 
-def _covers(outer: np.ndarray, inner: np.ndarray, share: float = 0.8, growth: float = 1.1) -> bool:
+def _covers(outer: np.ndarray, inner: np.ndarray, share: float, growth: float) -> bool:
     """Whether quadrilateral ``outer`` (px) holds at least ``share`` of ``inner``'s area and is
     at least ``growth`` times larger."""
     a_in, a_out = abs(poly_area(inner)), abs(poly_area(outer))
@@ -296,18 +368,16 @@ def track(
 
 def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams, t_start: float) -> Extraction:
     diag: dict = {"mode": "track"}
-    margin = p.identity.border_margin_px
     if not np.all(np.isfinite(guess)):
         return _fail("lost: non-finite guess", diag, t_start)
-    if not np.all(camera.in_image(guess, margin)):
-        return _fail("lost: the guessed corners are not all in the image", diag, t_start)
-    # tracking knows which quadrilateral is the target (the prediction): no light-strip or bow test
-    r = local_search(gray.astype(np.float32), camera, guess, _tracking_refine(p.refine), p.track)
+    if (why := check_in_view(guess, camera, p.identity)) is not None:
+        return _fail("lost: the guessed corners are not all in the image", diag, t_start, why)
+    r = local_search(gray.astype(np.float32), camera, guess, p.preset("tracking"), p.track)
     if not r.ok:
-        return _fail(f"lost: {r.why}", diag, t_start)
+        return _fail(f"lost: {r.why}", diag, t_start, r.rejection)
     corners_px = camera.project(r.corners_xy)
-    if not np.all(camera.in_image(corners_px, margin)):
-        return _fail("partly_out_of_view: a tracked corner is outside the image or at its border", diag, t_start)
+    if (why := check_in_view(corners_px, camera, p.identity)) is not None:
+        return _fail("partly_out_of_view: a tracked corner is outside the image or at its border", diag, t_start, why)
     labels = FeatureSet.from_corners(camera.normalize(guess), areas=RECTANGLE_AREAS)  # A-D as guessed
     return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
 
@@ -319,32 +389,22 @@ def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: Extra
     profiles reach that much further)."""
     ip = p.identity
     cut_quads = 0
-    # the coarse check of every candidate leaves the light-strip test to the full refinement of
-    # the chosen one (which falls back to the next candidate when it fails)
-    W = max(p.refine.profile_halfwidth_px, 4.0 * scale + 4.0)
-    coarse = dataclasses.replace(p.refine, sample_step_px=max(4.0, p.refine.sample_step_px), refine_iterations=2, max_strip_share=None, profile_halfwidth_px=W)
+    coarse = p.preset("coarse", scale)
     verified: list[tuple[Candidate, Refined]] = []
     rejected: list[str] = []
     for c in cands[: p.detect.max_candidates * 2]:
-        if not np.all(camera.in_image(c.corners_px, ip.border_margin_px)):
-            rejected.append("corner near or beyond the border")
+        if check_in_view(c.corners_px, camera, ip) is not None:
+            rejected.append(_AT_BORDER)
             cut_quads += 1
             continue
         r = refine(gray_f, camera, c.corners_px, coarse)
-        if r.ok and (why := shape_mismatch(r.corners_xy, ip)) is not None:
-            r.ok, r.why = False, why
-        if r.ok and ip.min_darkness_gray is not None and not r.inside_gray <= r.outside_gray - ip.min_darkness_gray:
-            r.ok, r.why = False, f"not dark inside (grey {r.inside_gray:.0f} just inside the edges, {r.outside_gray:.0f} outside)"
+        if r.ok and (why := check_shape(r.corners_xy, ip) or check_darkness(r.inside_gray, r.outside_gray, ip)) is not None:
+            r.reject(why)
         if r.ok:
             verified.append((c, r))
         else:
             rejected.append(r.why)
     return verified, rejected, cut_quads
-
-
-@functools.lru_cache(maxsize=8)
-def _tracking_refine(rp: RefineParams) -> RefineParams:
-    return dataclasses.replace(rp, max_strip_share=None, max_bow_px=None)
 
 
 def to_json_dict(extraction: Extraction) -> dict:
@@ -367,9 +427,9 @@ def _checked_gray(image: np.ndarray, camera: Camera, who: str) -> np.ndarray:
     return gray
 
 
-def _fail(reason: str, diag: dict, t_start: float) -> Extraction:
+def _fail(reason: str, diag: dict, t_start: float, rejection: Rejection | None = None) -> Extraction:
     diag["time_ms"] = round((time.perf_counter() - t_start) * 1e3, 2)
-    return Extraction(False, reason, None, None, None, None, diag)
+    return Extraction(False, reason, None, None, None, None, diag, rejection=rejection)
 
 
 def _success(r: Refined, cand: Candidate, camera: Camera, previous, diag: dict, t_start: float, reference=None) -> Extraction:

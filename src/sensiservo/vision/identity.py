@@ -14,6 +14,9 @@ which of its corners is ``A`` (docs/vision.md, step 4).
   them the *reference* (e.g. the desired view) picks the labelling with the smaller rotation
   from it, and without a reference ``A`` is the end of a long side towards the top-left.
   Line ``j`` runs through corners ``j`` and ``j + 1`` (``FeatureSet.from_corners``).
+
+The acceptance checks here (``check_shape``, ``check_darkness``, ``check_dark_share``,
+``check_in_view``, ``check_cut_off``) return ``None`` or a typed :class:`~.rejection.Rejection`.
 """
 
 from __future__ import annotations
@@ -27,8 +30,22 @@ from ..features import FeatureSet
 from .camera import Camera
 from .detect import CutRegion
 from .quad import poly_area
+from .rejection import Check, Rejection
 
-__all__ = ["IdentityParams", "rectangle_shape", "shape_mismatch", "rank", "dark_share", "frames_around", "cut_off_target", "label_shift"]
+__all__ = [
+    "IdentityParams",
+    "rectangle_shape",
+    "check_shape",
+    "shape_mismatch",
+    "check_darkness",
+    "check_dark_share",
+    "check_in_view",
+    "check_cut_off",
+    "rank",
+    "dark_share",
+    "frames_around",
+    "label_shift",
+]
 
 
 @dataclass(frozen=True)
@@ -40,6 +57,18 @@ class IdentityParams:
     # no fallback to a quadrilateral round a better-ranked one that failed its full refinement
     # (it is that one merged with a neighbour, or its frame)
     skip_around_failed: bool = True
+    # ... "round" it: holding at least ``cover_share`` of its area and ``cover_growth`` times larger
+    cover_share: float = 0.8
+    cover_growth: float = 1.1
+    # a quadrilateral holding a verified one whose inside is darker by more than this share of
+    # its own contrast (outside - inside) is its frame (a grey card on a white wall), not the target
+    frame_contrast_share: float = 0.5
+    # the ranking weight of an edge's points where it falls outward (``Refined.edge_weight``)
+    falling_edge_weight: float = 0.5
+    dark_share_grid: int = 12  # ``dark_share``'s grid is this many points a side
+    # ``AB`` is a long side when the mean of the two opposite sides is larger by this share
+    # (``label_shift``); else all four labellings are left to the reference or the image axes
+    long_side_margin: float = 0.05
     # None, or the target is this much darker (grey levels) just inside its edges than just
     # outside them (the medians over its edges): a light strip between the target and dark
     # clutter, bounded by both, is not
@@ -100,28 +129,80 @@ def rectangle_shape(corners_xy: np.ndarray) -> tuple[float, float]:
     return ang, max(l2, l3) / max(min(l2, l3), 1e-300)
 
 
-def shape_mismatch(corners_xy: np.ndarray, p: IdentityParams) -> str | None:
-    """Why the quadrilateral (normalized plane) is not the target's shape (``max_skew_deg``,
-    ``aspect_ratio``); None if it passes.
+_RIGHT_ANGLE_DEG = 90.0  # a rectangle's corner angle
+
+
+def check_shape(corners_xy: np.ndarray, p: IdentityParams) -> Rejection | None:
+    """The quadrilateral (normalized plane) has the target's shape as a figure in space
+    (``rectangle_shape``): its corner angle within ``max_skew_deg`` of 90 deg (value: the
+    angle's deviation, deg) and, with the prior ``aspect_ratio``, its aspect ratio within
+    ``aspect_tolerance`` (value: the relative difference).
 
     >>> sq = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]])
-    >>> shape_mismatch(sq, IdentityParams(aspect_ratio=0.3275 / 0.2))
-    'aspect ratio 1.00 as a rectangle, expected 1.64'
-    >>> shape_mismatch(np.array([[0.0, 0.0], [0.1, 0.0], [0.15, 0.1], [0.05, 0.1]]), IdentityParams())
-    'not a rectangle: its corner angle in space is 63 deg'
+    >>> r = check_shape(sq, IdentityParams(aspect_ratio=0.3275 / 0.2))
+    >>> r.kind.value, round(r.value, 3), r.limit, r.message
+    ('aspect', 0.389, 0.2, 'aspect ratio 1.00 as a rectangle, expected 1.64')
+    >>> r = check_shape(np.array([[0.0, 0.0], [0.1, 0.0], [0.15, 0.1], [0.05, 0.1]]), IdentityParams())
+    >>> r.kind.value, round(r.value), r.limit, r.message
+    ('skew', 27, 15.0, 'not a rectangle: its corner angle in space is 63 deg')
     """
     if p.max_skew_deg is None and p.aspect_ratio is None:
         return None
     ang, asp = rectangle_shape(corners_xy)
     if not np.isfinite(ang):
-        return "not a rectangle: degenerate quadrilateral"
-    if p.max_skew_deg is not None and abs(ang - 90.0) > p.max_skew_deg:
-        return f"not a rectangle: its corner angle in space is {min(ang, 180 - ang):.0f} deg"
+        return Rejection(Check.SKEW, float("nan"), float("nan") if p.max_skew_deg is None else p.max_skew_deg, "not a rectangle: degenerate quadrilateral")
+    if p.max_skew_deg is not None and abs(ang - _RIGHT_ANGLE_DEG) > p.max_skew_deg:
+        return Rejection(Check.SKEW, abs(ang - _RIGHT_ANGLE_DEG), p.max_skew_deg, f"not a rectangle: its corner angle in space is {min(ang, 180 - ang):.0f} deg")
     if p.aspect_ratio is not None:
         want = max(p.aspect_ratio, 1 / p.aspect_ratio)
         if abs(asp / want - 1) > p.aspect_tolerance:
-            return f"aspect ratio {asp:.2f} as a rectangle, expected {want:.2f}"
+            return Rejection(Check.ASPECT, abs(asp / want - 1), p.aspect_tolerance, f"aspect ratio {asp:.2f} as a rectangle, expected {want:.2f}")
     return None
+
+
+def shape_mismatch(corners_xy: np.ndarray, p: IdentityParams) -> str | None:
+    """:func:`check_shape`'s message (None if it passes), for callers that report a string.
+
+    >>> shape_mismatch(np.array([[0.0, 0.0], [0.1, 0.0], [0.15, 0.1], [0.05, 0.1]]), IdentityParams())
+    'not a rectangle: its corner angle in space is 63 deg'
+    """
+    why = check_shape(corners_xy, p)
+    return None if why is None else why.message
+
+
+def check_darkness(inside_gray: float, outside_gray: float, p: IdentityParams) -> Rejection | None:
+    """The quadrilateral is ``min_darkness_gray`` darker just inside its edges than just outside
+    (value: outside - inside, grey levels); off when ``min_darkness_gray`` is None.
+
+    >>> check_darkness(40.0, 200.0, IdentityParams()) is None
+    True
+    >>> check_darkness(120.0, 125.0, IdentityParams()).message
+    'not dark inside (grey 120 just inside the edges, 125 outside)'
+    """
+    if p.min_darkness_gray is None or inside_gray <= outside_gray - p.min_darkness_gray:
+        return None
+    return Rejection(Check.DARKNESS, outside_gray - inside_gray, p.min_darkness_gray, f"not dark inside (grey {inside_gray:.0f} just inside the edges, {outside_gray:.0f} outside)")
+
+
+def check_dark_share(share: float, p: IdentityParams) -> Rejection | None:
+    """At least ``min_dark_share`` of the inside is dark (``share``: :func:`dark_share`); off
+    when ``min_dark_share`` is None."""
+    if p.min_dark_share is None or share >= p.min_dark_share:
+        return None
+    return Rejection(Check.DARK_SHARE, share, p.min_dark_share, f"only {share:.0%} of the inside is dark (< {p.min_dark_share:.0%})")
+
+
+def check_in_view(corners_px: np.ndarray, camera: Camera, p: IdentityParams) -> Rejection | None:
+    """Every corner (distorted px) is in the image, at least ``border_margin_px`` from its
+    border (value: the least distance to the border, px; negative outside)."""
+    c = np.asarray(corners_px, dtype=float)
+    inside = camera.in_image(c, p.border_margin_px)
+    if np.all(inside):
+        return None
+    # distance of a corner to the image's pixel-edge border (pixel centres 0 .. W - 1)
+    gap = np.min(np.minimum(np.minimum(c[:, 0] + 0.5, camera.width - 0.5 - c[:, 0]), np.minimum(c[:, 1] + 0.5, camera.height - 0.5 - c[:, 1])))
+    bad = ", ".join(f"({u:.1f}, {v:.1f})" for u, v in c[~inside])
+    return Rejection(Check.BORDER, float(gap), p.border_margin_px, f"corner(s) at {bad} px outside the image or within {p.border_margin_px:g} px of its border")
 
 
 def rank(
@@ -145,7 +226,7 @@ def rank(
     return [int(i) for i in np.argsort(dist) if dist[i] <= p.max_jump_frac * diag]
 
 
-def dark_share(gray_f: np.ndarray, corners_px: np.ndarray, inside_gray: float, outside_gray: float, n: int = 12) -> float:
+def dark_share(gray_f: np.ndarray, corners_px: np.ndarray, inside_gray: float, outside_gray: float, n: int = IdentityParams.dark_share_grid) -> float:
     """Share of an ``n`` x ``n`` grid of points inside the quadrilateral (bilinear in its
     corners, 10-90 % across) darker than midway between the grey levels inside and outside
     its edges: ~1 for the target (less its marks), lower for a quadrilateral that edges of
@@ -166,10 +247,10 @@ def dark_share(gray_f: np.ndarray, corners_px: np.ndarray, inside_gray: float, o
     return float(np.mean(v < 0.5 * (inside_gray + outside_gray)))
 
 
-def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outside_gray: list[float]) -> set[int]:
+def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outside_gray: list[float], share: float = IdentityParams.frame_contrast_share) -> set[int]:
     """Indices of the quadrilaterals (px) that hold another one wholly inside them whose inside
-    is darker by more than half their own contrast (outside - inside): a frame round the target
-    (a grey card on a white wall), not the target.
+    is darker by more than ``share`` (half) of their own contrast (outside - inside): a frame
+    round the target (a grey card on a white wall), not the target.
 
     >>> big = np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 80.0], [0.0, 80.0]])
     >>> frames_around([big, big * 0.5 + 20], [180.0, 120.0], [230.0, 180.0])
@@ -179,7 +260,7 @@ def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outsid
     for i, outer in enumerate(corners_px):
         poly = np.asarray(outer, dtype=np.float32).reshape(-1, 1, 2)
         for j, inner in enumerate(corners_px):
-            if i == j or not inside_gray[j] < inside_gray[i] - 0.5 * (outside_gray[i] - inside_gray[i]):
+            if i == j or not inside_gray[j] < inside_gray[i] - share * (outside_gray[i] - inside_gray[i]):
                 continue
             if all(cv2.pointPolygonTest(poly, (float(u), float(v)), False) > 0 for u, v in inner):
                 out.add(i)
@@ -187,21 +268,23 @@ def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outsid
     return out
 
 
-def cut_off_target(area_px: float, inside_gray: float, outside_gray: float, cut_regions: list[CutRegion], p: IdentityParams) -> str | None:
-    """Why the quadrilateral of ``area_px`` (grey ``inside_gray`` inside its edges,
-    ``outside_gray`` outside) is probably not the target: a dark region cut by the image
-    border is larger (``partial_area_ratio``) and about as dark (``partial_dark_frac``). None
-    if there is none (or the rule is off)."""
+def check_cut_off(area_px: float, inside_gray: float, outside_gray: float, cut_regions: list[CutRegion], p: IdentityParams) -> Rejection | None:
+    """The quadrilateral of ``area_px`` (grey ``inside_gray`` inside its edges,
+    ``outside_gray`` outside) is probably not the target when a dark region cut by the image
+    border is larger (``partial_area_ratio``) and about as dark (``partial_dark_frac``): the
+    rejection's value is that region's area / the quadrilateral's. None if there is none (or
+    the rule is off)."""
     if p.partial_dark_frac is None:
         return None
     tol = p.partial_dark_frac * (outside_gray - inside_gray)
     bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and abs(q.mean_gray - inside_gray) <= tol]
     if not bigger:
         return None
-    return (
+    msg = (
         f"a dark region larger than the best quadrilateral ({bigger[0].area_px:.0f} > "
         f"{area_px:.0f} px^2, grey {bigger[0].mean_gray:.0f} within {tol:.0f} of its {inside_gray:.0f}) touches the image border"
     )
+    return Rejection(Check.CUT_OFF, bigger[0].area_px / area_px if area_px > 0 else float("inf"), p.partial_area_ratio, msg)
 
 
 def label_shift(
@@ -209,7 +292,7 @@ def label_shift(
     xy: np.ndarray,
     previous: FeatureSet | None,
     reference: FeatureSet | None = None,
-    long_side_margin: float = 0.05,
+    long_side_margin: float = IdentityParams.long_side_margin,
 ) -> int:
     """Cyclic shift that makes corner 0 the point A (corners clockwise in the image).
 

@@ -6,7 +6,11 @@ Along every side, away from the corners, intensity profiles are sampled on the s
 (dark inside, bright outside), unbiased for any symmetric blur. The edge points are
 undistorted with ``camera.normalize`` and a straight line is fitted on the normalized plane
 (RANSAC start, then Tukey-weighted total least squares); the corners are the intersections of
-adjacent lines. Edge support, contrast and the fit residual decide whether it is accepted.
+adjacent lines. Edge support, contrast, the fit residual, straightness and the light-strip
+test decide whether it is accepted: the named checks ``check_*`` below, each ``None`` or a
+typed :class:`~.rejection.Rejection` (docs/vision.md, "The finder's policy").
+
+The defaults of :class:`RefineParams` are the finder's (``vision.extract``): they are what runs.
 """
 
 from __future__ import annotations
@@ -21,54 +25,92 @@ import numpy as np
 from . import kernels
 from .camera import _UNDISTORT_CRITERIA, Camera
 from .quad import clockwise, is_convex_cw, outward_normals, poly_area
+from .rejection import Check, Rejection
 
-__all__ = ["RefineParams", "Refined", "refine", "intersections"]
+__all__ = [
+    "RefineParams",
+    "Refined",
+    "refine",
+    "intersections",
+    "PROFILE_SLACK_PX",
+    "check_convex",
+    "check_support",
+    "check_contrast",
+    "check_residual",
+    "check_bow",
+    "check_strip",
+]
+
+# a profile reaches at least this far past the derivative centroid's window (its outer
+# samples difference the window's end points)
+PROFILE_SLACK_PX = 1.0
 
 
 @dataclass(frozen=True)
 class RefineParams:
-    """Tuning of :func:`refine` (pixels refer to the input image)."""
+    """Tuning of :func:`refine` (pixels refer to the input image). The defaults are the
+    finder's, chosen on the development split (docs/vision.md, "The finder's policy")."""
 
     profile_halfwidth_px: float = 8.0  # profile length each side of the current edge
     centroid_halfwidth_px: float = 4.0  # window of the derivative centroid around its peak
     corner_margin_px: float = 12.0  # no profiles this close to a corner (the other edge)...
     corner_margin_frac: float = 0.05  # ... or this fraction of the side, whichever is larger
+    # ... but at most this fraction of it, so that a 40 px side keeps 24 px of profiles
+    corner_margin_max_frac: float = 0.2
     sample_step_px: float = 1.0  # profile spacing along a side...
     min_profiles: int = 24  # ... or less, down to 1 px, so that a side has this many
     refine_iterations: int = 2  # passes, each resampling around the new lines
     min_side_px: float = 25.0
     min_corner_angle_deg: float = 25.0
+    # between passes the corners are only checked for a convex quadrilateral with corner angles
+    # of this share of ``min_corner_angle_deg`` (the lines still move: the final check is full)
+    pass_angle_share: float = 0.5
+    min_side_profiles: int = 8  # a side with fewer profiles is too short to measure
+    # a side with fewer edge points than this many, or this share of its profiles, is not
+    # supported (before the line fit; a RANSAC start needs them)
+    min_edge_points: int = 8
+    min_edge_point_share: float = 0.3
     # acceptance
     min_support: float = 0.6  # share of a side's profiles that show the edge and fit the line
     # None, or the least support of a side whose other profiles may count towards
     # ``min_support`` where they are *dark beyond* (``_dark_beyond``: no edge, and dark on both
     # sides, as dark as the target: clutter against that part of the side hides the edge
-    # there, it is not elsewhere); one side of the four at most
-    min_seen_support: float | None = None
+    # there, it is not elsewhere); one side of the four at most. The finder's 0.4: a side of a
+    # real target may be partly hidden by dark clutter
+    min_seen_support: float | None = 0.4
+    # profiles count as dark beyond only on a target at least this many times
+    # ``min_contrast_gray`` darker than its surround (on a pale one, noise and shading would
+    # pass for dark)
+    hidden_contrast_factor: float = 2.0
     min_contrast_gray: float = 20.0
-    max_rms_px: float = 1.0
-    max_bow_px: float | None = None  # the largest bow of an edge (px), + max_bow_frac x its length
-    max_bow_frac: float = 0.01
+    max_rms_px: float = 1.5
+    # None, or the largest bow of an edge (px), + max_bow_frac x its length: edges are straight
+    # (the tangent quadrilateral of a dark disc is no target; 1.5 % of a side allows an
+    # uncalibrated lens's bend)
+    max_bow_px: float | None = 0.5
+    max_bow_frac: float = 0.015
     # None: a profile's contrast is the mean grey level beyond ``centroid_halfwidth_px`` outside
     # minus that inside. A number L: it is measured locally, the brightest level within L px
     # outside the edge minus the mean within L px inside, so that a side bordered by a thin
     # light margin and then dark clutter (a box's edge on a dark ground) still shows its edge.
-    local_contrast_px: float | None = None
+    # The finder's 3 px: a side of a real target is often bordered by a thin light margin and
+    # then dark clutter.
+    local_contrast_px: float | None = 3.0
     # Which step on a profile is the edge. "rising": the strongest dark-to-bright step (the
     # target dark inside, bright outside). "either": that, or where a profile has none, its
     # strongest bright-to-dark step, so that a side whose outside changes along it (a box's
     # edge against a street scene: brighter here, darker there) keeps its edge points.
-    edge_model: str = "rising"
+    edge_model: str = "either"
     # None, or the longest unbroken share of a side's profiles that may show a dark-to-bright
     # step (outward) on one straight line 4 px to 45 % of the quadrilateral inside it, bright
     # from it out to the side (``_inner_step``): a quadrilateral whose side is the far edge of
     # a light strip (a box's margin round the target) shows the target's own edge there
-    max_strip_share: float | None = None
+    max_strip_share: float | None = 0.15
 
     def __post_init__(self) -> None:
         if self.edge_model not in ("rising", "either"):
             raise ValueError(f"RefineParams.edge_model must be 'rising' or 'either', not {self.edge_model!r}")
-        if self.centroid_halfwidth_px <= 0 or self.profile_halfwidth_px < self.centroid_halfwidth_px + 1:
+        if self.centroid_halfwidth_px <= 0 or self.profile_halfwidth_px < self.centroid_halfwidth_px + PROFILE_SLACK_PX:
             raise ValueError("RefineParams: need 0 < centroid_halfwidth_px <= profile_halfwidth_px - 1")
         if not (0 < self.min_support <= 1):
             raise ValueError("RefineParams.min_support must lie in (0, 1]")
@@ -98,6 +140,12 @@ class Refined:
     outside_gray: float = np.nan
     rising_share: np.ndarray | None = None  # (4,) per edge, share of the supported profiles whose step rises outward
     hidden: np.ndarray | None = None  # (4,) per edge, share of the profiles dark beyond (``RefineParams.min_seen_support``)
+    rejection: Rejection | None = None  # the failed check when ``ok`` is False (``why`` is its message)
+
+    def reject(self, rejection: Rejection) -> Refined:
+        """This result turned down by ``rejection`` (``ok`` False, ``why`` its message)."""
+        self.ok, self.why, self.rejection = False, rejection.message, rejection
+        return self
 
     def edge_weight(self, falling: float = 0.5) -> float:
         """The least, over the 4 edges, of the edge support with the points where the edge
@@ -108,6 +156,10 @@ class Refined:
             return 0.0
         rise = np.ones(4) if self.rising_share is None else self.rising_share
         return float(np.min(self.support * (rise + falling * (1 - rise))))
+
+
+def _failed(kind: Check, value: float, limit: float, message: str) -> Refined:
+    return Refined(False, message, rejection=Rejection(kind, float(value), float(limit), message))
 
 
 def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: RefineParams, ransac: bool = True) -> Refined:
@@ -133,34 +185,34 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     for it in range(p.refine_iterations):
         corners = intersections(normals, offsets)
         if corners is None:
-            return Refined(False, "parallel edges")
+            return _failed(Check.PARALLEL, np.nan, np.nan, "parallel edges")
         uv_c = _project(camera, corners)
-        if not is_convex_cw(clockwise(uv_c), p.min_corner_angle_deg * 0.5):
-            return Refined(False, "not a convex quadrilateral")
+        if not is_convex_cw(clockwise(uv_c), p.min_corner_angle_deg * p.pass_angle_share):
+            return _failed(Check.CONVEXITY, np.nan, p.min_corner_angle_deg * p.pass_angle_share, "not a convex quadrilateral")
         new_n, new_c = normals.copy(), offsets.copy()
         for j in range(4):
             a, b = corners[j], corners[(j + 1) % 4]
             du, dv = uv_c[(j + 1) % 4] - uv_c[j]
             L = math.sqrt(du * du + dv * dv)
             if L < p.min_side_px:
-                return Refined(False, "side too short")
-            # (on a short side at most a fifth of it, so that a 40 px side keeps 24 px of profiles)
-            m = max(min(p.corner_margin_px, 0.2 * L), p.corner_margin_frac * L)
+                return _failed(Check.SIDE_LENGTH, L, p.min_side_px, "side too short")
+            m = max(min(p.corner_margin_px, p.corner_margin_max_frac * L), p.corner_margin_frac * L)
             # a coarse step still leaves ``min_profiles`` on a short side (or all there are at 1 px)
             step = max(min(p.sample_step_px, (L - 2 * m) / p.min_profiles), min(1.0, p.sample_step_px))
             ns = int((L - 2 * m) / step)
-            if ns < 8:
-                return Refined(False, "side too short")
+            if ns < p.min_side_profiles:
+                return _failed(Check.SIDE_LENGTH, ns, p.min_side_profiles, "side too short")
             s = (m + step * (np.arange(ns) + 0.5)) / L
             s = s[s < 1 - m / L]
             uv, nv = _side_profiles(camera, a, b, normals[j], 1.0 / f, s)
             e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px, p.edge_model)
             good, epts = _edge_points(camera, uv, nv, e, valid, W - R)
-            if len(epts) < max(8, 0.3 * len(s)):
-                return Refined(False, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
+            least_points = max(p.min_edge_points, p.min_edge_point_share * len(s))
+            if len(epts) < least_points:
+                return _failed(Check.EDGE_POINTS, len(epts), least_points, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
             first, n0, c0 = it == 0 and ransac, normals[j], offsets[j]
             rise = sgn[good] > 0 if first and p.edge_model == "either" else None
-            if rise is not None and not rise.all() and rise.sum() >= max(8, 0.3 * len(s)):
+            if rise is not None and not rise.all() and rise.sum() >= least_points:
                 # the line through the rising steps first (the target's own edge), then all
                 # points from it: falling steps off it (the far side of a thin light gap to
                 # darker clutter, where the gap's own step is too weak) are outliers, whichever
@@ -170,7 +222,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
                     first, n0, c0 = False, start[0], start[1]
             fit = _robust_line(epts, n0, c0, f, first=first)
             if fit is None:
-                return Refined(False, f"edge {j}: line fit failed")
+                return _failed(Check.LINE_FIT, np.nan, np.nan, f"edge {j}: line fit failed")
             n1, c1, inl, res_px = fit
             new_n[j], new_c[j] = n1, c1
             support[j] = inl.sum() / len(s)
@@ -186,29 +238,81 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
         normals, offsets = new_n, new_c
     corners = intersections(normals, offsets)
     if corners is None:
-        return Refined(False, "parallel edges")
+        return _failed(Check.PARALLEL, np.nan, np.nan, "parallel edges")
     uv_c = _project(camera, corners)
     # (the target's levels from all 4 sides: a side may have a falling step where it has one)
     level_in, level_out = float(np.median(lv_in)), float(np.median(lv_out))
     for j, (uv, nv, good) in unseen.items():
         # (only for a target clearly darker than its surround: on a pale one, noise and shading
         # would pass for dark)
-        if level_out - level_in >= 2 * p.min_contrast_gray:
+        if level_out - level_in >= p.hidden_contrast_factor * p.min_contrast_gray:
             hidden[j] = _dark_beyond(gray_f, uv, nv, good, R + 1.0, level_in, level_out)
     r = Refined(True, "", corners, normals, offsets, support, contrast, rms, npts, level_in, level_out, rising, hidden)
+    why = (
+        check_convex(uv_c, p)
+        or check_support(support, hidden, p)
+        or check_contrast(contrast, p)
+        or check_residual(rms, p)
+        or check_bow(arcs, uv_c, p)
+        or check_strip(gray_f, uv_c, p, level_in, level_out)
+    )
+    return r if why is None else r.reject(why)
+
+
+def check_convex(uv_c: np.ndarray, p: RefineParams) -> Rejection | None:
+    """The corners ``uv_c`` (px, clockwise) make a convex quadrilateral of positive area with
+    every corner angle >= ``min_corner_angle_deg``."""
     if poly_area(uv_c) <= 0 or not is_convex_cw(uv_c, p.min_corner_angle_deg):
-        r.ok, r.why = False, "not a convex quadrilateral"
-    elif _short_of_support(support, hidden, p):
-        r.ok, r.why = False, f"edge support {np.round(support, 2).tolist()} < {p.min_support}" + (f" (dark beyond: {np.round(hidden, 2).tolist()})" if p.min_seen_support is not None else "")
-    elif np.any(contrast < p.min_contrast_gray):
-        r.ok, r.why = False, f"edge contrast {np.round(contrast, 1).tolist()} < {p.min_contrast_gray}"
-    elif np.any(rms > p.max_rms_px):
-        r.ok, r.why = False, f"edge residual rms {np.round(rms, 2).tolist()} px > {p.max_rms_px}"
-    elif p.max_bow_px is not None and np.any((bow := np.array([_bow(*a) for a in arcs])) > p.max_bow_px + p.max_bow_frac * np.linalg.norm(np.roll(uv_c, -1, axis=0) - uv_c, axis=1)):
-        r.ok, r.why = False, f"edge {int(np.argmax(bow))} is curved (bow {np.max(bow):.1f} px)"
-    elif p.max_strip_share is not None and (strip := _inner_step(gray_f, uv_c, p, level_in, level_out))[1] > p.max_strip_share:
-        r.ok, r.why = False, f"edge {strip[0]} is the far side of a light strip ({strip[1]:.0%} of it shows an edge {strip[2]:.0f} px inside)"
-    return r
+        return Rejection(Check.CONVEXITY, np.nan, p.min_corner_angle_deg, "not a convex quadrilateral")
+    return None
+
+
+def check_support(support: np.ndarray, hidden: np.ndarray, p: RefineParams) -> Rejection | None:
+    """Every side has ``min_support`` (or, one side, ``min_seen_support`` with the profiles dark
+    beyond making up the rest: :func:`_short_of_support`); the value is the least support."""
+    if not _short_of_support(support, hidden, p):
+        return None
+    msg = f"edge support {np.round(support, 2).tolist()} < {p.min_support}" + (f" (dark beyond: {np.round(hidden, 2).tolist()})" if p.min_seen_support is not None else "")
+    return Rejection(Check.SUPPORT, float(np.min(support)), p.min_support, msg)
+
+
+def check_contrast(contrast: np.ndarray, p: RefineParams) -> Rejection | None:
+    """Every side's median contrast (grey levels) is >= ``min_contrast_gray``."""
+    if np.any(contrast < p.min_contrast_gray):
+        return Rejection(Check.CONTRAST, float(np.min(contrast)), p.min_contrast_gray, f"edge contrast {np.round(contrast, 1).tolist()} < {p.min_contrast_gray}")
+    return None
+
+
+def check_residual(rms: np.ndarray, p: RefineParams) -> Rejection | None:
+    """Every side's line-fit residual rms (px) is <= ``max_rms_px``."""
+    if np.any(rms > p.max_rms_px):
+        return Rejection(Check.RESIDUAL, float(np.max(rms)), p.max_rms_px, f"edge residual rms {np.round(rms, 2).tolist()} px > {p.max_rms_px}")
+    return None
+
+
+def check_bow(arcs: list, uv_c: np.ndarray, p: RefineParams) -> Rejection | None:
+    """No side bows (:func:`_bow` of its inliers ``arcs[j]`` = (position, residual) px) by more
+    than ``max_bow_px`` + ``max_bow_frac`` x its length (``uv_c``: the corners, px); off when
+    ``max_bow_px`` is None. The value is the largest bow, the limit that side's."""
+    if p.max_bow_px is None:
+        return None
+    bow = np.array([_bow(*a) for a in arcs])
+    limit = p.max_bow_px + p.max_bow_frac * np.linalg.norm(np.roll(uv_c, -1, axis=0) - uv_c, axis=1)
+    if np.any(bow > limit):
+        j = int(np.argmax(bow))
+        return Rejection(Check.BOW, float(bow[j]), float(limit[j]), f"edge {j} is curved (bow {np.max(bow):.1f} px)")
+    return None
+
+
+def check_strip(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in: float, level_out: float) -> Rejection | None:
+    """No side is the far edge of a light strip (:func:`_inner_step`'s share of its profiles
+    <= ``max_strip_share``); off when ``max_strip_share`` is None."""
+    if p.max_strip_share is None:
+        return None
+    side, share, depth = _inner_step(gray_f, uv_c, p, level_in, level_out)
+    if share > p.max_strip_share:
+        return Rejection(Check.STRIP, share, p.max_strip_share, f"edge {side} is the far side of a light strip ({share:.0%} of it shows an edge {depth:.0f} px inside)")
+    return None
 
 
 def _short_of_support(support: np.ndarray, hidden: np.ndarray, p: RefineParams) -> bool:
