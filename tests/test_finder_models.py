@@ -13,7 +13,7 @@ from sensiservo.eval.metrics import cyclic_corner_error
 from sensiservo.vision.extract import extract
 from sensiservo.vision.identity import frames_around
 from sensiservo.vision.nominal import nominal_camera
-from sensiservo.vision.refine import RefineParams, refine
+from sensiservo.vision.refine import PLAIN_EDGES, RefineParams, refine
 
 W, H, S = 320, 240, 8
 
@@ -40,6 +40,12 @@ def _err(found, truth):
     return cyclic_corner_error(found, truth).max()
 
 
+def _plain(**kw) -> RefineParams:
+    """The plain edge model (``refine.PLAIN_EDGES``) with ``kw``: each test turns on the one
+    rule it is about."""
+    return RefineParams(**{**PLAIN_EDGES, **kw})
+
+
 CAM = nominal_camera(W, H)
 TARGET = _rect(90.0, 70.0, 222.0, 150.5)
 
@@ -51,8 +57,8 @@ def test_either_model_keeps_a_side_whose_outside_turns_darker():
     img = _draw([(TARGET, 100.0), (dark, 30.0)])
     g = img.astype(np.float32)
     start = TARGET + np.array([[1.0, -1.0], [-1.5, 1.0], [1.0, 1.5], [-1.0, -1.0]])
-    rising = refine(g, CAM, start, RefineParams(local_contrast_px=3.0))
-    either = refine(g, CAM, start, RefineParams(local_contrast_px=3.0, edge_model="either"))
+    rising = refine(g, CAM, start, _plain(local_contrast_px=3.0))
+    either = refine(g, CAM, start, _plain(local_contrast_px=3.0, edge_model="either"))
     assert not rising.ok and ("1" in rising.why), rising.why  # half of the right side shows no rising edge
     assert either.ok, either.why
     assert either.support[1] > 0.9 and 0.3 < either.rising_share[1] < 0.7, (either.support, either.rising_share)
@@ -68,7 +74,7 @@ def test_a_light_strip_is_not_part_of_the_target():
     clutter = _rect(60.0, 10.0, 260.0, strip_far)
     img = _draw([(clutter, 50.0), (_rect(80.0, strip_far, 235.0, 165.0), 180.0), (TARGET, 40.0)], background=170.0)
     merged = np.array([[90.0, strip_far], [222.0, strip_far], [222.0, 150.5], [90.0, 150.5]])
-    r = refine(img.astype(np.float32), CAM, merged, RefineParams(local_contrast_px=3.0, edge_model="either", max_strip_share=0.15))
+    r = refine(img.astype(np.float32), CAM, merged, _plain(local_contrast_px=3.0, edge_model="either", max_strip_share=0.15))
     assert not r.ok and "light strip" in r.why, r.why
     ex = extract(img, CAM)
     assert ex.found, ex.reason
@@ -192,8 +198,8 @@ def test_a_side_partly_hidden_by_dark_clutter():
     g = img.astype(np.float32)
     start = TARGET + np.array([[1.0, -1.0], [-1.5, 1.0], [1.0, 1.5], [-1.0, -1.0]])
     base = dict(local_contrast_px=3.0, edge_model="either")
-    strict = refine(g, CAM, start, RefineParams(**base))
-    seen = refine(g, CAM, start, RefineParams(**base, min_seen_support=0.3))
+    strict = refine(g, CAM, start, _plain(**base))
+    seen = refine(g, CAM, start, _plain(**base, min_seen_support=0.3))
     assert not strict.ok and "support" in strict.why, strict.why
     assert seen.ok, seen.why
     assert seen.support[1] < 0.6 and seen.support[1] + seen.hidden[1] > 0.9, (seen.support, seen.hidden)
@@ -211,14 +217,14 @@ def test_a_side_over_a_light_or_pale_surface_is_not_hidden():
     target = _rect(90.0, 70.0, 170.0, 150.5)
     g = _draw([(target, 40.0), (_rect(262.0, 0.0, 320.0, 240.0), 60.0)]).astype(np.float32)
     wider = _rect(90.0, 70.0, 262.0, 150.5)
-    r = refine(g, CAM, wider, RefineParams(local_contrast_px=3.0, edge_model="either", min_seen_support=0.3, refine_iterations=1), ransac=False)
+    r = refine(g, CAM, wider, _plain(local_contrast_px=3.0, edge_model="either", min_seen_support=0.3, refine_iterations=1), ransac=False)
     assert not r.ok and "support" in r.why, r.why
     assert r.support[0] < 0.6 and r.support[2] < 0.6 and r.hidden[0] == 0.0 and r.hidden[2] == 0.0, (r.support, r.hidden)
     # (b) a pale target (170 on 200): clutter of its own level against its right side counts as
     # hidden only for a target clearly darker than its surround (2 x min_contrast_gray)
     clutter = np.array([[222.0, 102.0], [300.0, 102.0], [300.0, 200.0], [222.0, 200.0]])
     g = _draw([(TARGET, 170.0), (clutter, 170.0)]).astype(np.float32)
-    r = refine(g, CAM, TARGET, RefineParams(local_contrast_px=3.0, edge_model="either", min_seen_support=0.3), ransac=False)
+    r = refine(g, CAM, TARGET, _plain(local_contrast_px=3.0, edge_model="either", min_seen_support=0.3), ransac=False)
     assert not r.ok and "support" in r.why, r.why
     assert r.hidden[1] == 0.0
 

@@ -15,9 +15,10 @@ from sensiservo.eval.metrics import cyclic_corner_error
 from sensiservo.eval.mire2 import frame_class
 from sensiservo.vision.detect import CutRegion
 from sensiservo.vision.extract import extract
-from sensiservo.vision.identity import IdentityParams, cut_off_target
+from sensiservo.vision.rejection import Check
+from sensiservo.vision.identity import IdentityParams, check_cut_off
 from sensiservo.vision.nominal import nominal_camera
-from sensiservo.vision.refine import RefineParams, refine
+from sensiservo.vision.refine import PLAIN_EDGES, RefineParams, refine
 
 MIRE2 = (visp_images_root() or Path("/nonexistent")) / "mire-2"  # eval.data: $SENSISERVO_VISP_IMAGES or dpkg -L
 REF = Path(__file__).parent / "data" / "mire2_corners.json"
@@ -45,9 +46,9 @@ def test_local_contrast_supports_a_side_with_a_thin_light_margin():
     cam = nominal_camera(img.shape[1], img.shape[0])
     start = truth + np.array([[1.5, -1.0], [-1.0, 1.5], [1.0, 1.0], [-1.5, -1.0]])
     g = img.astype(np.float32)
-    plain = refine(g, cam, start, RefineParams())  # contrast 4-8 px out: the dark clutter
+    plain = refine(g, cam, start, RefineParams(**PLAIN_EDGES))  # contrast 4-8 px out: the dark clutter
     assert not plain.ok and "1" in plain.why, plain.why
-    local = refine(g, cam, start, RefineParams(local_contrast_px=3.0))
+    local = refine(g, cam, start, RefineParams(**{**PLAIN_EDGES, "local_contrast_px": 3.0}))
     assert local.ok, local.why
     err = np.linalg.norm(cam.project(local.corners_xy) - truth, axis=1)
     # the free sides are exact; the margin's falling step, 2.5 px out, pulls the derivative
@@ -64,13 +65,15 @@ def test_cut_region_of_about_the_targets_size_is_not_taken_for_the_target():
     is about as dark (either way) and clearly (``partial_area_ratio``) larger."""
     p = IdentityParams()
     same_size = [CutRegion(area_px=1.05 * 20000, mean_gray=60.0)]
-    assert cut_off_target(20000, 50.0, 150.0, same_size, p) is None
+    assert check_cut_off(20000, 50.0, 150.0, same_size, p) is None
     larger = [CutRegion(area_px=1.6 * 20000, mean_gray=60.0)]
-    assert "touches the image border" in cut_off_target(20000, 50.0, 150.0, larger, p)
+    why = check_cut_off(20000, 50.0, 150.0, larger, p)
+    assert why.kind is Check.CUT_OFF and why.value == pytest.approx(1.6) and why.limit == p.partial_area_ratio
+    assert "touches the image border" in why.message
     brighter = [CutRegion(area_px=3 * 20000, mean_gray=90.0)]  # 40 % of the contrast brighter
-    assert cut_off_target(20000, 50.0, 150.0, brighter, p) is None
+    assert check_cut_off(20000, 50.0, 150.0, brighter, p) is None
     darker = [CutRegion(area_px=3 * 20000, mean_gray=10.0)]  # 40 % of the contrast darker: a photograph's dark area
-    assert cut_off_target(20000, 50.0, 150.0, darker, p) is None
+    assert check_cut_off(20000, 50.0, 150.0, darker, p) is None
 
 
 @pytest.mark.slow

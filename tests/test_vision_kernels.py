@@ -106,7 +106,7 @@ def test_refine_with_and_without_the_kernels(seed, monkeypatch):
     img, truth, rng = _frame(seed, noise_gray=2.0)
     start = truth + rng.normal(0, 2.0, truth.shape)
     gray_f = img.astype(np.float32)
-    p = R.RefineParams(local_contrast_px=3.0)
+    p = R.RefineParams(**{**R.PLAIN_EDGES, "local_contrast_px": 3.0})
     fast = R.refine(gray_f, CAM, start, p)
     _no_jit(monkeypatch)
     ref = R.refine(gray_f, CAM, start, p)

@@ -36,7 +36,7 @@ import numpy as np
 from .camera import Camera
 from .gray import to_gray
 from .quad import outward_normals
-from .refine import RefineParams, refine
+from .refine import PLAIN_EDGES, RefineParams, refine
 
 __all__ = ["FAMILIES", "MarkerError", "Marker", "dictionary", "marker_count", "marker_cells", "detect_markers", "to_json_dict"]
 
@@ -111,26 +111,13 @@ def _detector(family: str) -> cv2.aruco.ArucoDetector:
     return cv2.aruco.ArucoDetector(dictionary(family), p)
 
 
-# A marker's border is a plain step (dark border cells inside, its white quiet zone outside):
-# the plain edge model, not the finder's defaults for a target among clutter (no local
-# contrast, no falling steps, no light-strip, bow or hidden-side tests; the plain residual)
-_MARKER_EDGES = {
-    "local_contrast_px": None,
-    "edge_model": "rising",
-    "max_strip_share": None,
-    "max_rms_px": 1.0,
-    "max_bow_px": None,
-    "min_seen_support": None,
-}
-
-
 def _refine_params(corners_px: np.ndarray, cells: int) -> RefineParams:
     """Profiles no longer than the border cell is wide: further in, the inner white cells would
     be taken for the edge's inside."""
     side = float(np.min(np.linalg.norm(corners_px - np.roll(corners_px, -1, axis=0), axis=1)))
     cell = side / cells
     W = float(np.clip(0.9 * cell, 2.0, 8.0))
-    return RefineParams(profile_halfwidth_px=W, centroid_halfwidth_px=min(4.0, W / 2), corner_margin_px=min(12.0, cell), min_side_px=2.0 * cells, **_MARKER_EDGES)
+    return RefineParams(profile_halfwidth_px=W, centroid_halfwidth_px=min(4.0, W / 2), corner_margin_px=min(12.0, cell), min_side_px=2.0 * cells, **PLAIN_EDGES)  # a plain step in its quiet zone
 
 
 def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:

@@ -33,6 +33,7 @@ __all__ = [
     "refine",
     "intersections",
     "PROFILE_SLACK_PX",
+    "PLAIN_EDGES",
     "check_convex",
     "check_support",
     "check_contrast",
@@ -41,6 +42,18 @@ __all__ = [
     "check_strip",
 ]
 
+# The plain edge model: a step dark inside, light outside and nothing else round it (no local
+# contrast, no falling steps, no light-strip, bow or hidden-side tests, the plain residual):
+# a marker's border in its white quiet zone (``vision.markers``), or a baseline to compare
+# the finder's defaults with: ``RefineParams(**PLAIN_EDGES)``
+PLAIN_EDGES = {
+    "local_contrast_px": None,
+    "edge_model": "rising",
+    "max_strip_share": None,
+    "max_rms_px": 1.0,
+    "max_bow_px": None,
+    "min_seen_support": None,
+}
 # a profile reaches at least this far past the derivative centroid's window (its outer
 # samples difference the window's end points)
 PROFILE_SLACK_PX = 1.0
