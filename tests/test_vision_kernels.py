@@ -74,14 +74,15 @@ def test_robust_line_equals_the_numpy_reference(first):
         n0 = n_true + rng.normal(0, 1e-3, 2)
         n0 /= np.linalg.norm(n0)
         c0 = c_true + rng.normal(0, 0.5 / f)
-        got, ref = R._robust_line(pts, n0, c0, f, first), R._robust_line_reference(pts, n0, c0, f, first)
+        gate = 1.5 if first else 2.5  # RefineParams.ransac_gate_px, gate_px
+        got, ref = R._robust_line(pts, n0, c0, f, first, gate), R._robust_line_reference(pts, n0, c0, f, first, gate)
         assert (got is None) == (ref is None)
         if ref is None:
             continue
         assert np.abs(got[0] - ref[0]).max() < 1e-12 and abs(got[1] - ref[1]) < 1e-12
         assert np.array_equal(got[2], ref[2])
         assert np.abs(got[3] - ref[3]).max() < 1e-9  # px
-    assert R._robust_line(np.zeros((5, 2)), np.array([0.0, 1.0]), 0.0, f, first) is None
+    assert R._robust_line(np.zeros((5, 2)), np.array([0.0, 1.0]), 0.0, f, first, 2.5) is None
 
 
 @pytest.mark.parametrize("cam", [CAM, Camera(900.0, 910.0, 330.0, 250.0, 640, 480, (0.2, -0.3, 1e-3, -2e-3))], ids=["example", "4-coefficient"])

@@ -22,9 +22,21 @@ from ..vision.markers import detect_markers
 from ..vision.nominal import nominal_camera
 from .composite import CompositeImage, composite
 
-__all__ = ["WRONG_PX", "Stats", "cyclic_corner_offsets", "cyclic_corner_error", "evaluate_finder", "evaluate_markers", "false_markers"]
+__all__ = ["WRONG_PX", "LIGHT_MARGIN_PX", "Stats", "light_margin_clutter", "cyclic_corner_offsets", "cyclic_corner_error", "evaluate_finder", "evaluate_markers", "false_markers"]
 
 WRONG_PX = 3.0
+# "every side borders a light background": the clutter drawn near a side leaves at least this
+# much of the light card between it and the side (``composite``'s ``clutter[i]["gap_px"]``)
+LIGHT_MARGIN_PX = 2.0
+
+
+def light_margin_clutter(img: CompositeImage, min_gap_px: float = LIGHT_MARGIN_PX) -> bool:
+    """Whether ``img`` (a ``clutter`` composite) has dark clutter near its sides and at least
+    ``min_gap_px`` of its light card between every clutter region and the target: all four
+    sides border a light background with clutter nearby (from the drawn parameters, not the
+    finder)."""
+    gaps = [c["gap_px"] for c in img.params.get("clutter", [])]
+    return bool(gaps) and min(gaps) >= min_gap_px
 
 
 @dataclass
@@ -84,6 +96,10 @@ class Stats:
             out.append((f"{lo:g}-{hi:g} px" if np.isfinite(hi) else f">= {lo:g} px", len(ss), sum(s in found for s in ss)))
         return out
 
+    def within(self, px: float) -> float:
+        """The share of the ``n`` images found with every corner within ``px``."""
+        return sum(float(e.max()) <= px for e in self.errors) / self.n if self.n else float("nan")
+
     def not_found(self) -> dict[str, int]:
         return {k: v for k, v in self.outcomes.most_common() if k not in ("found", "wrong")}
 
@@ -106,9 +122,15 @@ def _short_reason(reason: str) -> str:
     return re.sub(r"[-+]?\d+(\.\d+)?", "#", reason.split(":", 1)[-1]).strip()[:120]
 
 
-def evaluate_finder(condition: str, seeds: Iterable[int], size: tuple[int, int] = (320, 240), wrong_px: float = WRONG_PX) -> Stats:
+def evaluate_finder(
+    condition: str,
+    seeds: Iterable[int],
+    size: tuple[int, int] = (320, 240),
+    wrong_px: float = WRONG_PX,
+    label: str | None = None,
+) -> Stats:
     """``vision.extract.extract`` with the nominal camera on the rectangle composites of ``seeds``."""
-    st = Stats(f"finder/{condition}")
+    st = Stats(label or f"finder/{condition}")
     cam = nominal_camera(*size)
     for s in seeds:
         img = composite(s, condition, size)

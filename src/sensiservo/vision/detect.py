@@ -41,6 +41,8 @@ class DetectParams:
     canny_low: float | None = None  # None: automatic (from the estimated noise)
     canny_high: float | None = None
     canny_min_high: float = 40.0  # floor of the automatic high threshold (Sobel units)
+    canny_high_per_noise: float = 8.0  # the automatic high threshold: this x the noise sigma (at least the floor)...
+    canny_low_share: float = 0.5  # ... and the automatic low one this share of the high one
     # line segments: "hough" (Canny + cv2.HoughLinesP) or "lsd" (cv2.LineSegmentDetector, on
     # the pre-blurred image; segments shorter than ``lsd_min_length_px`` dropped)
     segments: str = "hough"
@@ -51,6 +53,7 @@ class DetectParams:
     fallback_segments: str | None = "lsd"
     # Hough (cv2.HoughLinesP)
     hough_threshold: int = 30
+    hough_min_votes: int = 10  # the least vote threshold when a reduced search divides it
     hough_min_length_px: float = 30.0
     hough_max_gap_px: float = 6.0
     lsd_min_length_px: float = 10.0  # (of the input image)
@@ -65,6 +68,11 @@ class DetectParams:
     max_opposite_angle_deg: float = 60.0
     min_adjacent_angle_deg: float = 30.0  # ... and every line this far from those of the other pair
     group_dist_px: float = 3.0
+    # a corner's intersection lies within ``corner_reach`` x a group's extent + this many px of it
+    corner_reach_px: float = 10.0
+    # intersections and corners farther than this from the optical axis on the normalized plane
+    # (56 deg off axis) are outside any sane field of view
+    max_normalized: float = 1.5
     # candidates
     min_area_frac: float = 0.003  # of the image area
     max_area_frac: float = 0.9
@@ -72,8 +80,29 @@ class DetectParams:
     min_corner_angle_deg: float = 25.0
     max_candidates: int = 12  # Hough quadrilaterals kept: 4 x this, best covered first
     min_contrast_gray: float = 20.0  # a grey range (1-99 %) below this has no dark regions
-    # ranking: grey levels compared this far each side of a candidate's sides
+    # ranking: grey levels compared this far each side of a candidate's sides ...
     evidence_step_px: float = 2.0
+    # ... and a point counts where the outside is lighter by this x the step (grey), or by this
+    # x the noise sigma, whichever is more
+    evidence_min_step_per_px: float = 2.0
+    evidence_min_step_per_noise: float = 4.0
+    dedupe_px: float = 4.0  # candidates whose corners agree within this (any cyclic order) are one
+    # dark regions: thresholds at Otsu's and at these shares of the grey range (1-99 % levels) ...
+    dark_percentiles: tuple[float, float] = (1.0, 99.0)
+    dark_level_shares: tuple[float, ...] = (0.3, 0.5)
+    # ... a region at least this solid (area / convex hull area) is a quadrilateral candidate,
+    # its hull approximated within these shares of its perimeter (the first with <= 4 corners)
+    min_solidity: float = 0.8
+    hull_approx_shares: tuple[float, ...] = (0.01, 0.02, 0.035, 0.05)
+    # a region within this many px of the (half-resolution) border touches it; it is a cut region
+    # (a quadrilateral cut by the border: its own sides and the border's) when its contour has
+    # at most ``cut_max_sides`` within ``cut_approx_share`` of its perimeter, a corner at least
+    # ``cut_inner_px`` inside and is ``cut_min_solidity`` solid (its own pixels too)
+    touch_px: int = 1
+    cut_max_sides: int = 6
+    cut_approx_share: float = 0.01
+    cut_inner_px: int = 2
+    cut_min_solidity: float = 0.9
 
     def __post_init__(self) -> None:
         if self.segments not in _SEGMENTS or self.fallback_segments not in (*_SEGMENTS, None):
@@ -128,18 +157,18 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
         segs = segs[np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]) >= p.lsd_min_length_px / k]
         canny = None
     else:
-        high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, 8.0 * noise)
-        low = p.canny_low if p.canny_low is not None else 0.5 * high
+        high = p.canny_high if p.canny_high is not None else max(p.canny_min_high, p.canny_high_per_noise * noise)
+        low = p.canny_low if p.canny_low is not None else p.canny_low_share * high
         canny = (float(low), float(high))
         edges = cv2.Canny(blurred, low, high, L2gradient=True)
-        votes = max(10, int(round(p.hough_threshold / k)))
+        votes = max(p.hough_min_votes, int(round(p.hough_threshold / k)))
         segs = cv2.HoughLinesP(edges, 1, np.pi / 360, votes, None, p.hough_min_length_px / k, p.hough_max_gap_px / k)
         segs = np.zeros((0, 4)) if segs is None else np.asarray(segs, dtype=float).reshape(-1, 4)
     segs = segs * k + 0.5 * (k - 1)  # working pixel i covers input pixels k i .. k i + k - 1
 
     min_area = p.min_area_frac * w * h
     groups = _group_segments(segs, camera, p)
-    step = max(p.evidence_step_px * 2, noise * 4)
+    step = max(p.evidence_step_px * p.evidence_min_step_per_px, noise * p.evidence_min_step_per_noise)
     hough = _hough_candidates(groups, camera, p, min_area, blurred, step, k)
     contour, cut = _contour_candidates(blurred, p, min_area / k**2, halve=k == 1)
     for c in contour:
@@ -149,7 +178,7 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
     ev = _evidence(blurred, np.array([c.corners_px for c in contour]), p.evidence_step_px, step, scale=k)
     for c, e in zip(contour, ev):
         c.evidence = float(e)
-    cands = _dedupe(hough + contour)
+    cands = _dedupe(hough + contour, p.dedupe_px)
     cands.sort(key=lambda c: -c.evidence)  # stable: Hough first among equals
     diag = dict(noise_gray=round(noise, 3), canny=canny, n_segments=len(segs), detect_scale=k)
     diag.update(n_line_groups=len(groups), n_candidates=len(cands), n_partial_regions=len(cut))
@@ -187,7 +216,7 @@ def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: fl
     return np.min(np.mean(v[0] - v[1] >= min_step, axis=-1), axis=-1).astype(float)
 
 
-def _dedupe(cands: list[Candidate], tol_px: float = 4.0) -> list[Candidate]:
+def _dedupe(cands: list[Candidate], tol_px: float) -> list[Candidate]:
     """The first of every set of candidates whose corners agree within ``tol_px`` (any cyclic order)."""
     out: list[Candidate] = []
     for c in cands:
@@ -264,16 +293,16 @@ def _corner_cycles(N, C, X, T, ext, ang, p: DetectParams, px: float) -> np.ndarr
     """Index quadruples ``(g1, g2, h1, h2)`` of line groups that close a quadrilateral: g1, g2
     roughly opposite (``max_opposite_angle_deg``), h1, h2 too, and every g meets every h at a
     plausible corner -- an intersection at most ``corner_reach`` times the covered extent of
-    each of the two groups (+ 10 px) beyond it. A corner graph instead of every 4 of the
+    each of the two groups (+ ``corner_reach_px``) beyond it. A corner graph instead of every 4 of the
     longest lines: on a textured photograph the target's sides are rarely among the longest
     groups, and random far intersections are no corners. ``px``: one pixel on the normalized
     plane."""
     K = len(N)
     length = ext[:, 1] - ext[:, 0]
-    reach = p.corner_reach * length + 10.0 * px
+    reach = p.corner_reach * length + p.corner_reach_px * px
     with np.errstate(invalid="ignore"):
         near = (T >= ext[:, 0, None] - reach[:, None]) & (T <= ext[:, 1, None] + reach[:, None])  # X[g, h] near g's segments
-        sane = np.all(np.isfinite(X), axis=-1) & np.all(np.abs(np.nan_to_num(X, nan=9.0)) <= 1.5, axis=-1)
+        sane = np.all(np.isfinite(X), axis=-1) & np.all(np.abs(np.nan_to_num(X, nan=np.inf)) <= p.max_normalized, axis=-1)
     A = near & near.T & sane & (ang > p.min_adjacent_angle_deg)
     # opposite: nearly parallel, and apart (the distance of the middle of one's extent from the other)
     mid = 0.5 * (ext[:, 0] + ext[:, 1])
@@ -354,7 +383,7 @@ def _hough_candidates(
         L = np.abs(T[g, h1] - T[g, h2])
         cover[:, k] = np.abs(cov_at[g, h1] - cov_at[g, h2]) / np.maximum(L, 1e-12)
     keep = np.min(cover, axis=1) >= p.min_side_coverage
-    keep &= np.all(np.abs(P) <= 1.5, axis=(1, 2))  # far outside any sane field of view
+    keep &= np.all(np.abs(P) <= p.max_normalized, axis=(1, 2))  # far outside any sane field of view
     P, cover = P[keep], cover[keep]
     if len(P) == 0:
         return []
@@ -386,11 +415,11 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float, h
     f = 2 if halve else 1
     small = cv2.resize(blurred, (blurred.shape[1] // 2, blurred.shape[0] // 2), interpolation=cv2.INTER_AREA) if halve else blurred
     hs, ws = small.shape
-    lo, hi = np.percentile(small[::2, ::2], [1, 99])
+    lo, hi = np.percentile(small[::2, ::2], list(p.dark_percentiles))
     if hi - lo < p.min_contrast_gray:
         return [], []
     otsu, _ = cv2.threshold(small, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    levels = sorted({int(otsu), int(lo + 0.3 * (hi - lo)), int(lo + 0.5 * (hi - lo))})
+    levels = sorted({int(otsu), *(int(lo + share * (hi - lo)) for share in p.dark_level_shares)})
     cands: list[Candidate] = []
     cut: list[CutRegion] = []
     kernel = np.ones((3, 3), np.uint8)
@@ -404,13 +433,14 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float, h
                 continue
             hull = cv2.convexHull(cnt)
             hull_area = cv2.contourArea(hull) * f * f
-            if hull_area <= 0 or area / hull_area < 0.8:
+            if hull_area <= 0 or area / hull_area < p.min_solidity:
                 continue
             pts = cnt.reshape(-1, 2)
-            touches = pts[:, 0].min() <= 1 or pts[:, 1].min() <= 1 or pts[:, 0].max() >= ws - 2 or pts[:, 1].max() >= hs - 2
+            b = p.touch_px
+            touches = pts[:, 0].min() <= b or pts[:, 1].min() <= b or pts[:, 0].max() >= ws - 1 - b or pts[:, 1].max() >= hs - 1 - b
             peri = cv2.arcLength(hull, True)
             approx = None
-            for eps in (0.01, 0.02, 0.035, 0.05):
+            for eps in p.hull_approx_shares:
                 a = cv2.approxPolyDP(hull, eps * peri, True).reshape(-1, 2)
                 if len(a) <= 4:
                     approx = a
@@ -419,16 +449,17 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float, h
                 # a quadrilateral cut by the border has at most 6 straight sides (its own and the
                 # border's): the contour itself, not its hull, within 1 % of its perimeter (a disc
                 # or a blob needs more)
-                a = cv2.approxPolyDP(cnt, 0.01 * cv2.arcLength(cnt, True), True).reshape(-1, 2)
+                a = cv2.approxPolyDP(cnt, p.cut_approx_share * cv2.arcLength(cnt, True), True).reshape(-1, 2)
                 # ... with a corner in the image (a dark background round the whole scene, its
                 # contour all along the border, is no cut-off target)
-                inner = (a[:, 0] > 2) & (a[:, 1] > 2) & (a[:, 0] < ws - 3) & (a[:, 1] < hs - 3)
-                if len(a) <= 6 and inner.any() and area / hull_area > 0.9:
+                q = p.cut_inner_px
+                inner = (a[:, 0] > q) & (a[:, 1] > q) & (a[:, 0] < ws - 1 - q) & (a[:, 1] < hs - 1 - q)
+                if len(a) <= p.cut_max_sides and inner.any() and area / hull_area > p.cut_min_solidity:
                     m = np.zeros_like(mask)
                     cv2.drawContours(m, [cnt], -1, 255, -1)
                     m &= mask  # the region's own pixels: holes (a light board inside it) are not
                     n_px = float(f * f * cv2.countNonZero(m))
-                    if n_px / hull_area > 0.9:
+                    if n_px / hull_area > p.cut_min_solidity:
                         cut.append(CutRegion(n_px, float(cv2.mean(small, m)[0])))
                 continue
             if approx is None or len(approx) != 4:

@@ -185,7 +185,8 @@ def _preset(p: ExtractParams, name: str, scale: int) -> RefineParams:
 
 
 _DEFAULT = ExtractParams()
-_AT_BORDER = "corner near or beyond the border"  # a candidate's rejection (``check_in_view``), left out of the reason
+_AT_BORDER = "corner near or beyond the border"  # a candidate's border rejection (``check_in_view``): its message
+_MAX_REASON_CHARS = 300  # a not_found reason lists the candidates' rejections up to this length
 
 
 @dataclass
@@ -249,7 +250,7 @@ def extract(
     return again
 
 
-def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams) -> tuple[Detection, list[tuple[Candidate, Refined]], list[str], int]:
+def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams) -> tuple[Detection, list[tuple[Candidate, Refined]], list[Rejection], int]:
     """Detection with ``dp``, then the coarse check of its candidates (:func:`_verify`)."""
     found = detect(gray, camera, dp)
     return (found, *_verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1)))
@@ -258,7 +259,7 @@ def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractPara
 def _choose(
     found: Detection,
     verified: list[tuple[Candidate, Refined]],
-    rejected: list[str],
+    rejected: list[Rejection],
     cut_quads: int,
     gray_f: np.ndarray,
     camera: Camera,
@@ -314,14 +315,15 @@ def _choose(
 
     if last_why is not None:
         return _fail(f"inconsistent: the refined edges failed ({last_why.why})", diag, t_start, last_why.rejection)
-    best = next((w for w in rejected if w != _AT_BORDER), None)
+    best = next((w for w in rejected if w.kind is not Check.BORDER), None)
     if cut or cut_quads:
         flaw = f" (the best-ranked candidate in view: {best})" if best else ""
-        return _fail(f"partly_out_of_view: the dark quadrilateral touches the image border{flaw}", diag, t_start)
+        at_border = next((w for w in rejected if w.kind is Check.BORDER), None)
+        return _fail(f"partly_out_of_view: the dark quadrilateral touches the image border{flaw}", diag, t_start, at_border)
     if cands:
-        why = f"best-ranked: {best}; all: " + "; ".join(sorted(set(rejected)))
-        why = why[:300]
-        return _fail(f"not_found: {len(cands)} candidate quadrilateral(s), none with 4 supported edges ({why})", diag, t_start)
+        why = f"best-ranked: {best}; all: " + "; ".join(sorted({w.message for w in rejected}))
+        why = why[:_MAX_REASON_CHARS]
+        return _fail(f"not_found: {len(cands)} candidate quadrilateral(s), none with 4 supported edges ({why})", diag, t_start, best)
     return _fail("not_found: no dark quadrilateral in the image", diag, t_start)
 
 
@@ -382,7 +384,7 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
     return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
 
 
-def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams, scale: int = 1) -> tuple[list[tuple[Candidate, Refined]], list[str], int]:
+def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams, scale: int = 1) -> tuple[list[tuple[Candidate, Refined]], list[Rejection], int]:
     """The coarse check of the candidates: the verified ones with their coarse refinement, the
     reasons of the others, and how many had a corner at the border. ``scale``: the candidates
     come from a search ``scale`` times smaller (their lines are that much coarser: the first
@@ -393,8 +395,8 @@ def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: Extra
     verified: list[tuple[Candidate, Refined]] = []
     rejected: list[str] = []
     for c in cands[: p.detect.max_candidates * 2]:
-        if check_in_view(c.corners_px, camera, ip) is not None:
-            rejected.append(_AT_BORDER)
+        if (why := check_in_view(c.corners_px, camera, ip)) is not None:
+            rejected.append(Rejection(why.kind, why.value, why.limit, _AT_BORDER))
             cut_quads += 1
             continue
         r = refine(gray_f, camera, c.corners_px, coarse)
@@ -403,7 +405,7 @@ def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: Extra
         if r.ok:
             verified.append((c, r))
         else:
-            rejected.append(r.why)
+            rejected.append(r.rejection)
     return verified, rejected, cut_quads
 
 

@@ -83,6 +83,10 @@ class RefineParams:
     # supported (before the line fit; a RANSAC start needs them)
     min_edge_points: int = 8
     min_edge_point_share: float = 0.3
+    # the line fit starts from the points within this many px of its start: a RANSAC line on
+    # the first pass (the candidate's corners may be a few px off), the last pass's line after
+    ransac_gate_px: float = 1.5
+    gate_px: float = 2.5
     # acceptance
     min_support: float = 0.6  # share of a side's profiles that show the edge and fit the line
     # None, or the least support of a side whose other profiles may count towards
@@ -95,7 +99,13 @@ class RefineParams:
     # ``min_contrast_gray`` darker than its surround (on a pale one, noise and shading would
     # pass for dark)
     hidden_contrast_factor: float = 2.0
-    min_contrast_gray: float = 20.0
+    # whether a profile whose edge point is off the side's line (an outlier of the fit) may
+    # count as dark beyond too, not only one with no edge: dark clutter a thin light gap away
+    # from the side gives the gap's far (falling) step there, not the side's own
+    hidden_off_line: bool = False
+    min_contrast_gray: float = 20.0  # a side's median contrast, at least (grey levels) ...
+    # ... and a single profile shows the edge with this share of it
+    profile_contrast_share: float = 1.0
     max_rms_px: float = 1.5
     # None, or the largest bow of an edge (px), + max_bow_frac x its length: edges are straight
     # (the tangent quadrilateral of a dark disc is no target; 1.5 % of a side allows an
@@ -218,7 +228,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             s = (m + step * (np.arange(ns) + 0.5)) / L
             s = s[s < 1 - m / L]
             uv, nv = _side_profiles(camera, a, b, normals[j], 1.0 / f, s)
-            e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.min_contrast_gray, p.local_contrast_px, p.edge_model)
+            e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.profile_contrast_share * p.min_contrast_gray, p.local_contrast_px, p.edge_model)
             good, epts = _edge_points(camera, uv, nv, e, valid, W - R)
             least_points = max(p.min_edge_points, p.min_edge_point_share * len(s))
             if len(epts) < least_points:
@@ -230,10 +240,10 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
                 # points from it: falling steps off it (the far side of a thin light gap to
                 # darker clutter, where the gap's own step is too weak) are outliers, whichever
                 # half of the side they hold
-                start = _robust_line(epts[rise], n0, c0, f, first=True)
+                start = _robust_line(epts[rise], n0, c0, f, first=True, gate_px=p.ransac_gate_px)
                 if start is not None:
                     first, n0, c0 = False, start[0], start[1]
-            fit = _robust_line(epts, n0, c0, f, first=first)
+            fit = _robust_line(epts, n0, c0, f, first=first, gate_px=p.ransac_gate_px if first else p.gate_px)
             if fit is None:
                 return _failed(Check.LINE_FIT, np.nan, np.nan, f"edge {j}: line fit failed")
             n1, c1, inl, res_px = fit
@@ -245,7 +255,12 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             npts[j] = int(inl.sum())
             rising[j] = float(np.mean(sgn[good] > 0))
             if p.min_seen_support is not None and it == p.refine_iterations - 1 and support[j] < p.min_support:
-                unseen[j] = (uv, nv, good)
+                if p.hidden_off_line:
+                    on_line = good.copy()
+                    on_line[good] = inl  # (epts are the good profiles' points, in order)
+                    unseen[j] = (uv, nv, on_line)
+                else:
+                    unseen[j] = (uv, nv, good)
             if p.max_bow_px is not None and it == p.refine_iterations - 1:
                 arcs[j] = ((epts[inl] @ np.array([-n1[1], n1[0]])) * f, res_px[inl])
         normals, offsets = new_n, new_c
@@ -654,19 +669,20 @@ def _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px):
     return e, np.nan_to_num(con), valid, (np.nan_to_num(mean_lo), np.nan_to_num(mean_hi))
 
 
-def _robust_line(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool):
+def _robust_line(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool, gate_px: float):
     """Tukey-weighted total least squares line ``n . p = c`` (n oriented like ``n0``).
 
     First pass (the line is a candidate's, a few px off): the start is the best of a fixed
     set of two-point hypotheses (most points within 1 px; RANSAC with a seeded generator).
-    Later passes start from the current line, ignoring points more than 2.5 px from it.
+    Later passes start from the current line; either way the fit starts from the points
+    within ``gate_px`` of the start (``RefineParams.ransac_gate_px``, ``gate_px``).
     Then Tukey iterations with the scale from the median absolute residual."""
     if not kernels.JIT:
-        return _robust_line_reference(pts, n0, c0, f, first)
+        return _robust_line_reference(pts, n0, c0, f, first, gate_px)
     m = len(pts)
     hi, hj = _hypotheses(m) if (first and m >= 8) else _NO_HYPOTHESES
     n, r, inl = np.empty(2), np.empty(m), np.empty(m, dtype=np.bool_)
-    c = kernels.robust_line(np.ascontiguousarray(pts, dtype=float), float(n0[0]), float(n0[1]), float(c0), float(f), hi, hj, 1.5 if first else 2.5, n, r, inl)
+    c = kernels.robust_line(np.ascontiguousarray(pts, dtype=float), float(n0[0]), float(n0[1]), float(c0), float(f), hi, hj, float(gate_px), n, r, inl)
     if np.isnan(c):
         return None
     return n, float(c), inl, r
@@ -689,7 +705,7 @@ def _hypotheses(m: int) -> tuple[np.ndarray, np.ndarray]:
     return i, j
 
 
-def _robust_line_reference(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool):
+def _robust_line_reference(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool, gate_px: float):
     """:func:`_robust_line` in NumPy (the reference of ``kernels.robust_line``)."""
     n, c = n0, c0
     if first and len(pts) >= 8:
@@ -702,7 +718,7 @@ def _robust_line_reference(pts: np.ndarray, n0: np.ndarray, c0: float, f: float,
         k = int(np.argmax(score))
         n, c = nn[k] if nn[k] @ n0 >= 0 else -nn[k], cc[k] if nn[k] @ n0 >= 0 else -cc[k]
     r = (pts @ n - c) * f
-    w = (np.abs(r) < (1.5 if first else 2.5)).astype(float)
+    w = (np.abs(r) < gate_px).astype(float)
     if w.sum() < 8:
         return None
     x, y = pts[:, 0], pts[:, 1]

@@ -1,0 +1,103 @@
+"""The finder on single frames where all four sides of the target border a light background
+with dark clutter nearby (issue 25's target: >= 95 % within 2 px), per split.
+
+- synthetic: ``eval.composite``'s ``clutter`` condition, the images whose every clutter region
+  leaves >= ``eval.metrics.LIGHT_MARGIN_PX`` (2 px) of the light card between it and the side
+  (``eval.metrics.light_margin_clutter``, from the drawn parameters); development seeds
+  0-999 (where the finder is tuned), validation seeds 1000-1999 (reported, never tuned on);
+- mire-2 (``--mire2``): the clutter frames (``eval.mire2.frame_class``) whose every side is
+  clear at ``--near-px`` outside (``frame_class`` at that distance: a light band) while
+  something as dark lies within 4 px: frames 1-250 development, 251-501 validation; corners
+  against the dot reference ``tests/data/mire2_corners.json``.
+
+    PYTHONPATH=src python scripts/vision_light_margin.py [--n 1000] [--mire2] [--near-px 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from sensiservo.eval.composite import PhotosMissing, composite, photos_available
+from sensiservo.eval.metrics import LIGHT_MARGIN_PX, Stats, cyclic_corner_error, evaluate_finder, light_margin_clutter
+from sensiservo.eval.mire2 import frame_class, mire2, split_of
+from sensiservo.vision.extract import extract
+from sensiservo.vision.nominal import nominal_camera
+
+REF = Path(__file__).resolve().parents[1] / "tests" / "data" / "mire2_corners.json"
+WITHIN_PX = 2.0
+
+
+def _line(st: Stats) -> str:
+    med, p90, mx = st.error_percentiles()
+    nf = ", ".join(f"{k} {v}" for k, v in st.not_found().items()) or "none"
+    return (f"{st.label}: n {st.n}, within {WITHIN_PX:g} px {st.within(WITHIN_PX):.1%}, found (3 px) {st.found}, wrong {st.wrong}, "
+            f"not found: {nf}; corner error median {med:.3f} / p90 {p90:.3f} / max {mx:.3f} px")
+
+
+def light_margin_seeds(seeds: range) -> tuple[list[int], list[int]]:
+    """The seeds of ``seeds`` whose ``clutter`` composite has a light margin on every side
+    (``light_margin_clutter``), and those whose composite cannot be drawn (``composite``
+    refuses a pose whose card reaches behind the camera)."""
+    keep, bad = [], []
+    for s in seeds:
+        try:
+            img = composite(s, "clutter")
+        except ValueError:
+            bad.append(s)
+            continue
+        if light_margin_clutter(img):
+            keep.append(s)
+    return keep, bad
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=1000, help="seeds per split (development 0..n-1, validation n..2n-1)")
+    ap.add_argument("--split", choices=("development", "validation"), help="only this split")
+    ap.add_argument("--mire2", action="store_true", help="also mire-2's frames of that description")
+    ap.add_argument("--near-px", type=float, default=2.0, help="mire-2: the light band's width judged at this distance")
+    ap.add_argument("--examples", type=int, default=12)
+    a = ap.parse_args()
+    if not photos_available():
+        raise SystemExit(str(PhotosMissing("the background photographs are missing: apt-get install visp-images-data")))
+    splits = {"development": range(0, a.n), "validation": range(a.n, 2 * a.n)}
+    for name, seeds in splits.items():
+        if a.split and name != a.split:
+            continue
+        keep, bad = light_margin_seeds(seeds)
+        if bad:
+            print(f"  ({len(bad)} seeds of {name} give no composite: {bad[: a.examples]})")
+        st = evaluate_finder("clutter", keep, label=f"synthetic {name} (clutter, light margin >= {LIGHT_MARGIN_PX:g} px, seeds {seeds.start}-{seeds.stop - 1})")
+        print(_line(st))
+        over = [s for s, e in zip(st.seeds["found"], st.errors) if e.max() > WITHIN_PX]
+        print(f"  beyond {WITHIN_PX:g} px: seeds {(over + st.seeds['wrong'] + [s for k in st.not_found() for s in st.seeds[k]])[: a.examples]}")
+        for outcome, reasons in st.reasons.items():
+            for r, k in reasons.most_common(3):
+                print(f"  {outcome} x{k}: {r} (seeds {st.reason_seeds[r][: a.examples]})")
+    if not a.mire2:
+        return
+    ref = json.loads(REF.read_text())["frames"]
+    data = mire2()
+    errs: dict[str, list] = {"development": [], "validation": []}
+    for key, corners in sorted(ref.items()):
+        if corners is None or (a.split and split_of(key) != a.split):
+            continue
+        g = cv2.imread(str(data / f"image.{key}.pgm"), cv2.IMREAD_GRAYSCALE)
+        r = np.asarray(corners)
+        if frame_class(g, r) != "clutter" or frame_class(g, r, d_px=a.near_px) != "isolated":
+            continue
+        ex = extract(g, nominal_camera(g.shape[1], g.shape[0]))
+        errs[split_of(key)].append(float(cyclic_corner_error(ex.corners_px, r).max()) if ex.found else np.inf)
+    for name, e in errs.items():
+        if e:
+            e = np.asarray(e)
+            print(f"mire-2 {name}: {len(e)} clutter frames with a light band at {a.near_px:g} px on every side; within {WITHIN_PX:g} px {np.mean(e <= WITHIN_PX):.1%}, within 3 px {np.mean(e <= 3):.1%}, not found {int(np.sum(~np.isfinite(e)))}")
+
+
+if __name__ == "__main__":
+    main()
