@@ -84,9 +84,12 @@ class RefineParams:
     min_edge_points: int = 8
     min_edge_point_share: float = 0.3
     # the line fit starts from the points within this many px of its start: a RANSAC line on
-    # the first pass (the candidate's corners may be a few px off), the last pass's line after
+    # the first pass (the candidate's corners may be a few px off), the last pass's line after.
+    # 2 px, not 2.5 (2026-12-21, chosen on the development split): dark clutter 2-3 px beyond a
+    # side gives the thin light gap's far (falling) step, which a 2.5 px gate let into the fit
+    # (light-margin development set 86.7 -> 88.0 % within 2 px, nothing lost elsewhere)
     ransac_gate_px: float = 1.5
-    gate_px: float = 2.5
+    gate_px: float = 2.0
     # acceptance
     min_support: float = 0.6  # share of a side's profiles that show the edge and fit the line
     # None, or the least support of a side whose other profiles may count towards
@@ -101,8 +104,10 @@ class RefineParams:
     hidden_contrast_factor: float = 2.0
     # whether a profile whose edge point is off the side's line (an outlier of the fit) may
     # count as dark beyond too, not only one with no edge: dark clutter a thin light gap away
-    # from the side gives the gap's far (falling) step there, not the side's own
-    hidden_off_line: bool = False
+    # from the side gives the gap's far (falling) step there, not the side's own (2026-12-21,
+    # chosen on the development split: synthetic clutter 84 -> 85, mire-2 frames 1-250 213 -> 215
+    # found with gate_px, no more wrong)
+    hidden_off_line: bool = True
     min_contrast_gray: float = 20.0  # a side's median contrast, at least (grey levels) ...
     # ... and a single profile shows the edge with this share of it
     profile_contrast_share: float = 1.0
