@@ -57,7 +57,7 @@ def light_margin_seeds(seeds: range) -> tuple[list[int], list[int]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--n", type=int, default=1000, help="seeds per split (development 0..n-1, validation n..2n-1)")
+    ap.add_argument("--n", type=int, default=1000, help="seeds per split (development 0..n-1, validation n..2n-1; 0: none)")
     ap.add_argument("--split", choices=("development", "validation"), help="only this split")
     ap.add_argument("--mire2", action="store_true", help="also mire-2's frames of that description")
     ap.add_argument("--near-px", type=float, default=2.0, help="mire-2: the light band's width judged at this distance")
@@ -67,7 +67,7 @@ def main() -> None:
         raise SystemExit(str(PhotosMissing("the background photographs are missing: apt-get install visp-images-data")))
     splits = {"development": range(0, a.n), "validation": range(a.n, 2 * a.n)}
     for name, seeds in splits.items():
-        if a.split and name != a.split:
+        if a.n == 0 or (a.split and name != a.split):
             continue
         keep, bad = light_margin_seeds(seeds)
         if bad:

@@ -106,8 +106,9 @@ def test_mire2_detection_rate_and_accuracy():
             found[cls] += 1
             errs.append(e)
     assert n == {"isolated": 82, "clutter": 415}, n
-    # measured: isolated 82 of 82, 0 wrong; clutter 380 of 415 (91.6 %), 2 wrong (0170, 3.1 px
-    # off; 0254, 12 px: its top side on the box's edge beyond a thin light margin). Before the hidden-side and short-segment rules (2026-12-17
+    # measured: isolated 82 of 82, 0 wrong; clutter 382 of 415 (92.0 %), 2 wrong (0170, 3.1 px
+    # off; 0254, 12 px: its top side on the box's edge beyond a thin light margin); before the
+    # defaults chosen on frames 1-250 (2026-12-21: gate_px 2, hidden_off_line) 380. Before the hidden-side and short-segment rules (2026-12-17
     # evening) 80 and 348 (84 %); on 2026-12-15 289 of the 497 frames in all
     assert found["isolated"] >= 0.95 * n["isolated"] and wrong["isolated"] == 0, (found, wrong)
     assert found["clutter"] >= 0.90 * n["clutter"] and wrong["clutter"] <= 3, (found, wrong)
