@@ -4,6 +4,7 @@ finder and the marker detector on a few hundred of them (``eval.metrics``, the
 evaluation of scripts/vision_synthetic.py). Skipped without Debian's visp-images-data (the
 photographs); .ci/run installs it."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -18,7 +19,9 @@ from sensiservo.eval.composite import (
     photos_available,
 )
 from sensiservo.eval.metrics import (
+    LIGHT_MARGIN_PX,
     cyclic_corner_error,
+    light_margin_clutter,
     evaluate_finder,
     evaluate_markers,
     false_markers,
@@ -142,6 +145,37 @@ def test_isolated_surroundings_are_clear_and_clutter_touches_but_never_covers_th
                 p = a + t * (b - a) + (item["gap_px"] + 1.5) * n
                 assert clu.gray[int(round(p[1])), int(round(p[0]))] <= item["level"] + 3, (seed, item)
             assert item["gap_px"] <= 3.0 and item["level"] <= 30.0
+
+
+def test_the_light_margin_set_has_a_light_band_round_every_side():
+    """``light_margin_clutter`` (scripts/vision_light_margin.py's set) against the image: where
+    it holds, every pixel about 1 px outside the target is the card's (the band is light all
+    round); where a clutter region lies within half a pixel of a side, that ring has dark pixels."""
+    v, u = np.mgrid[0:240, 0:320]
+    kept = touching = 0
+    for seed in range(60):
+        # face-on (a steep view magnifies the far side's texels: its edge ramp reaches ~1 px out)
+        try:
+            img = composite(seed, "clutter", clean=True, overrides={**CLEAN, "tilt_deg": 0.0})
+        except ValueError:  # face-on, this seed's target leaves the view
+            continue
+        d = _signed_distance(img.corners_px, np.c_[u.ravel(), v.ravel()]).reshape(u.shape)
+        ring = (d >= 0.75) & (d <= LIGHT_MARGIN_PX - 0.75)  # pixels wholly between the side and 2 px out
+        # (the largest side distance is the distance to the quadrilateral except beyond a
+        # corner, where the corner is nearer: the exact distance there)
+        poly = img.corners_px.astype(np.float32).reshape(-1, 1, 2)
+        iy, ix = np.nonzero(ring)
+        exact = np.array([-cv2.pointPolygonTest(poly, (float(x), float(y)), True) for x, y in zip(ix, iy)])
+        ring[iy[exact > LIGHT_MARGIN_PX - 0.75], ix[exact > LIGHT_MARGIN_PX - 0.75]] = False
+        if light_margin_clutter(img):
+            kept += 1
+            # the card (220; a level or two less within a pixel of the target's edge ramp), never
+            # the clutter (<= 30)
+            assert img.gray[ring].min() >= 215, (seed, img.gray[ring].min())
+        elif min(c["gap_px"] for c in img.params["clutter"]) < 0.25:
+            touching += 1
+            assert np.any(img.gray[ring] <= 100), seed
+    assert kept >= 5 and touching >= 3, (kept, touching)
 
 
 @needs_photos
