@@ -36,7 +36,7 @@ import numpy as np
 from .camera import Camera
 from .gray import to_gray
 from .quad import outward_normals
-from .refine import RefineParams, refine
+from .refine import PLAIN_EDGES, RefineParams, refine
 
 __all__ = ["FAMILIES", "MarkerError", "Marker", "dictionary", "marker_count", "marker_cells", "detect_markers", "to_json_dict"]
 
@@ -117,7 +117,7 @@ def _refine_params(corners_px: np.ndarray, cells: int) -> RefineParams:
     side = float(np.min(np.linalg.norm(corners_px - np.roll(corners_px, -1, axis=0), axis=1)))
     cell = side / cells
     W = float(np.clip(0.9 * cell, 2.0, 8.0))
-    return RefineParams(profile_halfwidth_px=W, centroid_halfwidth_px=min(4.0, W / 2), corner_margin_px=min(12.0, cell), min_side_px=2.0 * cells)
+    return RefineParams(profile_halfwidth_px=W, centroid_halfwidth_px=min(4.0, W / 2), corner_margin_px=min(12.0, cell), min_side_px=2.0 * cells, **PLAIN_EDGES)  # a plain step in its quiet zone
 
 
 def _homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
