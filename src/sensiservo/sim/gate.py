@@ -34,7 +34,7 @@ def moved_points(points: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarray
     ``(R, t)`` (``(..., 3, 3)``, ``(..., 3)``: new frame in the old): ``project(R^T (z m - t))``.
     Returns ``(points, in front)``, the second ``(...)`` bool (all points ahead of the camera)."""
     P = np.concatenate([points, np.ones(points.shape[:-1] + (1,))], axis=-1) * z[..., None]
-    Q = np.einsum("...ci,...ij->...cj", P - t[..., None, :], R)  # coordinates in the new camera frame: R^T (P - t)
+    Q = np.matmul(P - t[..., None, :], R)  # coordinates in the new camera frame: R^T (P - t), row by row
     front = np.all(Q[..., 2] > 0, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return Q[..., :2] / Q[..., 2:3], front
