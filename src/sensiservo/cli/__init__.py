@@ -55,6 +55,7 @@ def main() -> None:
     import sys
 
     argv = sys.argv[1:]
-    if argv[:1] == ["run"] and "--features-only" in argv and "--world" not in argv and "SENSISERVO_NO_JIT" not in os.environ:
+    other_world = any(a == "--world" or a.startswith("--world=") for a in argv)
+    if argv[:1] == ["run"] and "--features-only" in argv and not other_world and "SENSISERVO_NO_JIT" not in os.environ:
         os.environ["SENSISERVO_NO_JIT"] = "1"
     app(prog_name="sensiservo")

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from spatialmath import SE3
 
-from ..robot import BatchArm, PaperSetup, PoseNoise
+from ..robot import BatchArm, PaperSetup, PoseCommandError, PoseNoise
 from ..robot.kinematics import se3_exp
 from .arm_mover import RETRIES, arm_setup
 
@@ -106,7 +106,7 @@ class BatchArmMover:
         if self.T_desired is not None:
             try:
                 q0 = self.setup.reach(self.T_desired)
-            except Exception as e:  # a PoseCommandError: every scene stops as the single mover does
+            except PoseCommandError as e:  # every scene stops as the single mover does
                 return T, [f"desired pose: {e}"] * len(idx)
         if self.needs_rng and rngs is None:
             raise ValueError("BatchArmMover: pose noise needs the scenes' generators")
