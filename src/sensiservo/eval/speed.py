@@ -19,7 +19,8 @@ feature_sim_steps_per_s the feature-level closed loop of one scene (``run_loop``
 campaign_trials_per_min ``sensiservo campaign`` defaults (feature level, UP6 arm, the paper's
                         three methods, all cores: the batched engine), trials per minute;
                         ``campaign_trial_engine_trials_per_min`` the same on the per-trial
-                        engine in the same run, ``campaign_batch_speedup`` their ratio
+                        engine in the same run, ``campaign_batch_speedup`` their ratio (both
+                        in :func:`measure`'s result and the table, not in the JSON contract)
 mujoco_step_ms          one step of the paper's proposed run in the MuJoCo world (step mode,
                         images): MuJoCo's rendering of the 1626x1238 frame with the lens
                         distortion, blur and noise, plus the physics until the arm settles
@@ -85,8 +86,6 @@ KEYS = (
     "render_frame_ms",
     "feature_sim_steps_per_s",
     "campaign_trials_per_min",
-    "campaign_trial_engine_trials_per_min",
-    "campaign_batch_speedup",
     "mujoco_step_ms",
     "visp_ibvs_step_us",
     "cli_cold_start_s",
