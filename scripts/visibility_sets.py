@@ -39,15 +39,11 @@ from sensiservo.sim.batch import run_batch
 from sensiservo.sim.batch_movers import BatchArmMover
 from sensiservo.sim.campaign.trials import make_trial
 from sensiservo.sim.envelope import Envelope
-from sensiservo.sim.experiment import make_estimator, make_law
-from sensiservo.sim.loop import run_loop
-from sensiservo.sim.movers import IdealMover
+from sensiservo.sim.experiment import make_law
 from sensiservo.sim.scenario import InitialCfg, Scenario
 from sensiservo.sim.scene import offset_pose
-from sensiservo.sim.sensors import ExactSensor
 
 VARIANTS = ("proposed", "proposed-nofov", "proposed-paper", "ibvs", "2.5d", "pbvs")
-BATCHED = VARIANTS  # all on sim.batch.run_batch (the same rows as run_loop: tests/test_batch_laws.py, tests/test_batch_arm.py)
 WIDE = Envelope(lateral_mm=250.0, back_mm=(0.0, 800.0), rotation_deg=40.0, margin_px=20.0)
 NORMAL = Envelope()
 
@@ -89,33 +85,18 @@ def variant_law(variant: str, sc: Scenario):
     return law
 
 
-def run_one(variant: str, sc: Scenario, seed: int, arm: bool):
-    """``(converged, steps, stop reason)`` of one run, as ``sim.experiment.run_method`` runs it."""
-    rng = np.random.default_rng(seed)
-    sensor = ExactSensor(sc.true_camera(), sc.camera.pixel_noise_px, rng, sc.believed_camera())
-    if arm:
-        from sensiservo.sim.arm_mover import ArmMover
-
-        mover = ArmMover.for_scenario(sc, rng)
-    else:
-        mover = IdealMover(sc.hand_eye_error())
-    res = run_loop(variant_law(variant, sc), sc.rectangle(), sc.desired_pose(), sc.initial_pose(), sensor, mover, make_estimator(sc), max_steps=sc.servo.max_steps)
-    return res.converged, res.steps, res.reason
-
-
 def run_set(trials, thresholds: str, variant: str, arm: bool):
     base = base_scenario(thresholds)
     scs = [base.model_copy(update={"initial": InitialCfg(offset_mm_deg=o), "seed": s}) for o, s in trials]
-    if variant in BATCHED:
-        sc0 = scs[0]
-        mover = BatchArmMover.for_scenario(sc0, len(scs), [sc.hand_eye_error() for sc in scs]) if arm else None
-        b = run_batch(
-            variant_law(variant, sc0), sc0.rectangle(), sc0.desired_pose(), [sc.initial_pose() for sc in scs], camera=sc0.true_camera(),
-            noise_px=sc0.camera.pixel_noise_px, seeds=[s for _, s in trials], believed=[sc.believed_camera() for sc in scs], max_steps=sc0.servo.max_steps,
-            hand_eye_error=[sc.hand_eye_error() for sc in scs], mover=mover,
-        )  # fmt: skip
-        return [(bool(b.converged[i]), int(b.steps[i]), b.reason[i]) for i in range(len(scs))]
-    return [run_one(variant, sc, s, arm) for sc, (_, s) in zip(scs, trials)]
+    # every law on sim.batch.run_batch: the same rows as run_loop (tests/test_batch_laws.py, tests/test_batch_arm.py)
+    sc0 = scs[0]
+    mover = BatchArmMover.for_scenario(sc0, len(scs), [sc.hand_eye_error() for sc in scs]) if arm else None
+    b = run_batch(
+        variant_law(variant, sc0), sc0.rectangle(), sc0.desired_pose(), [sc.initial_pose() for sc in scs], camera=sc0.true_camera(),
+        noise_px=sc0.camera.pixel_noise_px, seeds=[s for _, s in trials], believed=[sc.believed_camera() for sc in scs], max_steps=sc0.servo.max_steps,
+        hand_eye_error=[sc.hand_eye_error() for sc in scs], mover=mover,
+    )  # fmt: skip
+    return [(bool(b.converged[i]), int(b.steps[i]), b.reason[i]) for i in range(len(scs))]
 
 
 def table_row(name: str, rows) -> str:

@@ -122,16 +122,17 @@ def test_command_sequences_with_noise_equal_the_reference(setup, rng):
 
 
 def test_batch_arm_rows_are_independent(setup):
-    """N arms in one BatchArm move as N separate CompiledArms."""
+    """N arms in one BatchArm, commanded in another order, move as N separate reference arms
+    (roboticstoolbox's LM, each with its own generator)."""
     q0 = np.repeat(setup.q_desired[None], 3, 0)
     b = BatchArm(setup.robot, q0, noise=PoseNoise.up6(), rngs=[np.random.default_rng(s) for s in range(3)])
-    singles = [CompiledArm(setup.robot, setup.q_desired, noise=PoseNoise.up6(), rng=np.random.default_rng(s)) for s in range(3)]
+    singles = [PoseCommandArm(setup.robot, setup.q_desired, noise=PoseNoise.up6(), rng=np.random.default_rng(s)) for s in range(3)]
     steps = [SE3.Tz(0.01 * (k + 1)) * SE3.Rz(3 * k, "deg") for k in range(3)]
     T = np.stack([(s.measured_pose * st).A for s, st in zip(singles, steps)])
     assert b.command(np.array([2, 0, 1]), T[[2, 0, 1]]) == [None, None, None]
     for s, t in zip(singles, T):
         s.command_pose(SE3(t, check=False))
-    np.testing.assert_allclose(b.q, np.stack([s.q for s in singles]), atol=1e-12)
+    np.testing.assert_allclose(b.q, np.stack([s.q for s in singles]), atol=1e-9)
     with pytest.raises(ValueError, match="generator"):
         BatchArm(setup.robot, q0, noise=PoseNoise.up6())
 

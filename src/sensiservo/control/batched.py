@@ -100,7 +100,7 @@ class BatchedHybrid(_Batched):
     def reference(self, s: int, current: FeatureSet, desired: FeatureSet, depth: DepthEstimate | None) -> StepResult:
         """Scene ``s``'s step by the law's reference path, with (and updating) the scene's normal."""
         law = self.law
-        law._desired_key = np.ascontiguousarray(np.asarray(desired.points, dtype=np.float64).reshape(-1, 2)).tobytes()
+        law._desired_key = law.desired_key(desired)
         law._normal = None if not np.isfinite(self.normal[s, 0]) else self.normal[s].copy()
         try:
             return law.reference_step(current, desired, depth)
@@ -152,7 +152,7 @@ class BatchedPBVS(_Batched):
         """Scene ``s``'s step by the law's reference path, with the scene's desired pose."""
         law = self.law
         if np.isfinite(self.td[s, 0]):
-            law._desired_key = np.asarray(desired.points, dtype=float).tobytes()
+            law._desired_key = law.desired_key(desired)
             law._desired_pose = (self.Rd[s].copy(), self.td[s].copy())
         else:
             law._desired_key, law._desired_pose = None, None

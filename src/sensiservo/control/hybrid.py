@@ -297,6 +297,11 @@ class HybridVS(ServoLaw):
         self._desired_key = None
 
     # -- homography ----------------------------------------------------------------------------
+    @staticmethod
+    def desired_key(desired: FeatureSet) -> bytes:
+        """The identity of a desired view: the normal the law holds belongs to one desired view."""
+        return np.ascontiguousarray(np.asarray(desired.points, dtype=np.float64).reshape(-1, 2)).tobytes()
+
     def estimate(self, current: FeatureSet, desired: FeatureSet, notes: list[str] | None = None) -> HomographyPose:
         """Homography desired -> current and its selected decomposition (updates the held normal)."""
         notes = notes if notes is not None else []
@@ -306,7 +311,7 @@ class HybridVS(ServoLaw):
             raise ServoInputError(f"{self.name} needs at least 4 matching points, got {len(dst)} and {len(src)}")
         if not (np.all(np.isfinite(src)) and np.all(np.isfinite(dst))):
             raise ServoInputError(f"{self.name}: non-finite image points")
-        key = src.tobytes()
+        key = self.desired_key(desired)
         if key != self._desired_key:
             self._normal, self._desired_key = None, key
         H = refine_homography(self.find_homography(src, dst), src, dst)

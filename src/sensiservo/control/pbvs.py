@@ -206,9 +206,14 @@ class PBVS(ServoLaw):
             for f, zi in zip(finite, z)
         ]
 
+    @staticmethod
+    def desired_key(desired: FeatureSet) -> bytes:
+        """The identity of a desired view: its estimated pose is computed once per desired view."""
+        return np.asarray(desired.points, dtype=float).tobytes()
+
     def relative_pose(self, current: FeatureSet, desired: FeatureSet, notes: list[str] | None = None) -> SE3:
         """``c*T_c``: the current camera frame expressed in the desired camera frame."""
-        key = np.asarray(desired.points, dtype=float).tobytes()
+        key = self.desired_key(desired)
         if self._desired_key != key:
             self._desired_pose = self.target_pose_rt(desired, notes)
             self._desired_key = key

@@ -74,8 +74,6 @@ class FeatureSet:
     directions: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if getattr(self, "_valid", False):  # built by from_corners from checked corners
-            return
         pts = np.asarray(self.points, dtype=float).reshape(-1, 2)
         lns = np.asarray(self.lines, dtype=float).reshape(-1, 2)
         if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(lns))):
@@ -109,7 +107,7 @@ class FeatureSet:
         fs = object.__new__(cls)
         for a in (c, lines, directions):
             a.flags.writeable = False
-        for k, v in (("points", c), ("lines", lines), ("areas", _check_areas(areas, len(c), len(lines))), ("directions", directions), ("_valid", True)):
+        for k, v in (("points", c), ("lines", lines), ("areas", _check_areas(areas, len(c), len(lines))), ("directions", directions)):
             object.__setattr__(fs, k, v)
         return fs
 

@@ -17,9 +17,16 @@ from spatialmath import SE3
 from ..robot import CompiledArm, PaperSetup, PoseCommandArm, PoseCommandError, PoseNoise, execute_camera_step, paper_setup
 from .movers import MotionRefused
 
-__all__ = ["ArmMover", "RETRIES", "arm_setup"]
+__all__ = ["ArmMover", "RETRIES", "arm_setup", "refused_after_retries"]
 
 RETRIES = 3  # a refused step is tried again at 1/2, 1/4 and 1/8 of its twist
+
+
+def refused_after_retries(first, retries: int) -> str:
+    """The refusal of a step the arm refused at full scale (``first``, its refusal) and at each
+    of ``retries`` halvings."""
+    tried = ", ".join(f"1/{2**k}" for k in range(1, retries + 1))
+    return f"{first}" + (f" (also refused at {tried} of the step)" if retries else "")
 
 
 @lru_cache(maxsize=16)
@@ -136,8 +143,7 @@ class ArmMover:
                 first = first or e
                 M = SE3.Exp(SE3(step).log(twist=True) * 0.5 ** (k + 1))
         else:
-            tried = ", ".join(f"1/{2**k}" for k in range(1, self.retries + 1))
-            raise MotionRefused(f"{first}" + (f" (also refused at {tried} of the step)" if self.retries else "")) from None
+            raise MotionRefused(refused_after_retries(first, self.retries)) from None
         return self.setup.camera_in_target(self.arm.measured_pose), cs.executed
 
     def state(self) -> dict:

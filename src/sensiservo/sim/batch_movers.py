@@ -17,7 +17,7 @@ from spatialmath import SE3
 
 from ..robot import BatchArm, PaperSetup, PoseCommandError, PoseNoise
 from ..robot.kinematics import se3_exp
-from .arm_mover import RETRIES, arm_setup
+from .arm_mover import RETRIES, arm_setup, refused_after_retries
 
 __all__ = ["BatchIdealMover", "BatchArmMover"]
 
@@ -93,9 +93,9 @@ class BatchArmMover:
             hand_eye_error=hand_eye_error, max_joint_step_deg=r.max_joint_step_deg, T_desired=sc.desired_pose(),
         )  # fmt: skip
 
-    def _camera(self, idx) -> np.ndarray:
-        """The true camera poses (target frame) of rows ``idx`` from their measured flange poses."""
-        return self.T_tb @ self.arm.measured(idx) @ self.T_ec
+    def _camera(self, T_be: np.ndarray) -> np.ndarray:
+        """The true camera poses (target frame) of measured flange poses ``T_be (k, 4, 4)``."""
+        return self.T_tb @ T_be @ self.T_ec
 
     def start(self, idx, T, rngs=None):
         """:meth:`ArmMover.start` for rows ``idx``: stand at the desired configuration, then the
@@ -117,7 +117,7 @@ class BatchArmMover:
         for i, e in enumerate(err):
             if e is not None:
                 reasons[i] = f"initial pose: {e}"
-        return self._camera(idx), reasons
+        return self._camera(self.arm.measured(idx)), reasons
 
     def move(self, idx, T, step, twist):
         """:meth:`ArmMover.move` for rows ``idx``: ``step (k, 4, 4)`` = ``SE3.Exp(twist)``; a refused
@@ -127,12 +127,12 @@ class BatchArmMover:
         k = len(idx)
         first: list = [None] * k
         done = np.zeros(k, bool)
-        T_bc0 = self.arm.measured(idx) @ self.T_ec_b[idx]
+        T_be0 = self.arm.measured(idx)  # a refused row does not move: its pose holds for the retries
         M = step
         rows = np.arange(k)
         for r in range(self.retries + 1):
             s = idx[rows]
-            T_cmd = self.arm.measured(s) @ (self.T_ec_b[s] @ M @ self.T_ec_b_inv[s])  # eq. (36)
+            T_cmd = T_be0[rows] @ (self.T_ec_b[s] @ M @ self.T_ec_b_inv[s])  # eq. (36)
             err = self.arm.command(s, T_cmd)
             failed = []
             for j, e in enumerate(err):
@@ -146,9 +146,8 @@ class BatchArmMover:
                 break
             M = se3_exp(twist[rows] * 0.5 ** (r + 1))
         reasons: list[str | None] = [None] * k
-        tried = ", ".join(f"1/{2**j}" for j in range(1, self.retries + 1))
         for i in np.flatnonzero(~done):
-            reasons[i] = f"{first[i]}" + (f" (also refused at {tried} of the step)" if self.retries else "")
-        T_bc1 = self.arm.measured(idx) @ self.T_ec_b[idx]
-        executed = _inv(T_bc0) @ T_bc1
-        return self._camera(idx), executed, reasons
+            reasons[i] = refused_after_retries(first[i], self.retries)
+        T_be1 = self.arm.measured(idx)
+        executed = _inv(T_be0 @ self.T_ec_b[idx]) @ (T_be1 @ self.T_ec_b[idx])
+        return self._camera(T_be1), executed, reasons
