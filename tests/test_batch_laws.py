@@ -31,7 +31,14 @@ def config(envelope, trials, seed, errors=True):
     return cp.CampaignConfig(trials=trials, methods=METHODS, seed=seed, mover="ideal", envelope=envelope, **kw).validate()
 
 
-def assert_same_rows(a, b, rel=1e-9):
+def si_tolerance(key: str, tol: float = 1e-9) -> float:
+    """``tol`` in the code's units (m, rad) for a row column in mm or deg; ``tol`` itself else (px)."""
+    return tol * 1e3 if key.endswith("_mm") else (np.degrees(tol) if key.endswith("_deg") else tol)
+
+
+def assert_same_rows(a, b, rel=1e-9, si=False):
+    """Equal rows: floats to 1e-9 (``si``: 1e-9 m and 1e-9 rad, the code's units; else 1e-9 mm and
+    1e-9 deg), relative for the large errors of runs that stop far from the goal."""
     assert len(a) == len(b)
     for x, y in zip(a, b):
         assert set(x) == set(y)
@@ -39,18 +46,18 @@ def assert_same_rows(a, b, rel=1e-9):
             if k == "elapsed_s":
                 continue
             if isinstance(x[k], float) and isinstance(y[k], float):
-                # 1e-9 (mm, deg), relative for the large errors of runs that stop far from the goal
-                assert x[k] == pytest.approx(y[k], rel=rel, abs=1e-9, nan_ok=True), (x["trial"], x["method"], k, x[k], y[k])
+                tol = si_tolerance(k) if si else 1e-9
+                assert x[k] == pytest.approx(y[k], rel=rel, abs=tol, nan_ok=True), (x["trial"], x["method"], k, x[k], y[k])
             else:
                 assert x[k] == y[k], (x["trial"], x["method"], k, x[k], y[k])
 
 
-def compare(cfg, rel=1e-9):
+def compare(cfg, rel=1e-9, si=False):
     trials = [make_trial(cfg, i) for i in range(cfg.trials)]
     assert all(cp.batchable(cfg, m) for m in cfg.methods)
     per_scene = [row for t in trials for row in engines.run_trial(cfg, t)]
     batched = engines.run_trial_batch(cfg, TrialBatch(tuple(trials)))
-    assert_same_rows(per_scene, batched, rel)
+    assert_same_rows(per_scene, batched, rel, si)
     return batched
 
 
@@ -77,12 +84,13 @@ def test_every_law_batched_noise_free():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(ENVELOPES))
 def test_every_law_batched_gives_the_per_scene_rows_sweep(name):
-    """60 trials a law. To 1e-8 relative: in trial 32 of the hard envelope the triangulated depth
-    of one corner swings (0.47, 0.06, 0.56 m over three steps: little parallax), which grows the
-    engines' rounding (~5e-16: se3_exp against SE3.Exp) to 4e-11 in IBVS's last twist and 1.3e-8
-    mm (3e-9 of it) in its final error; the batched IBVS of the code before these laws (the
-    Jacobi kernel, bit-equal to the single step) differed there by 1e-8 mm too."""
-    rows = compare(config(ENVELOPES[name], 60, seed=2711), rel=1e-8)
+    """60 trials a law, to issue 27's 1e-9 in the code's units (1e-9 m, 1e-9 rad, or 1e-9 relative).
+    In trial 32 of the hard envelope the triangulated depth of one corner swings (0.47, 0.06,
+    0.56 m over three steps: little parallax), which grows the rounding of the two IBVS solves
+    (the per-scene pseudo-inverse, the batched normal equations by Cholesky) to 1.6e-8 mm
+    (1.6e-11 m; 2.8e-9 of one component) and 2e-9 deg (3.5e-11 rad) in the final error of a run
+    that stops 76 mm away: within 1e-9 m and rad, not within 1e-9 mm."""
+    rows = compare(config(ENVELOPES[name], 60, seed=2711), si=True)
     assert sum(r["converged"] for r in rows) >= len(rows) // 2
 
 

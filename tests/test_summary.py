@@ -48,7 +48,7 @@ def test_loop_and_batch_give_the_same_summary(rng, law):
 def test_fields_against_geometry_and_the_paper_step_count():
     # the last pose 3 mm right, 4 mm forward and rolled 2 deg from the desired one
     T_last = T_DES * SE3.Trans(0.003, 0.0, 0.004) * SE3.Rz(math.radians(2.0))
-    r = LoopResult(converged=True, steps=12, reason="converged", poses=[T_DES * SE3.Trans(0, 0, -0.3), T_DES, T_last])
+    r = LoopResult(converged=True, steps=12, reason="converged", pose_matrices=[(T_DES * SE3.Trans(0, 0, -0.3)).A, T_DES.A, T_last.A])
     s = RunSummary.from_loop(r, T_DES)
     assert s.steps == 13  # 12 servo steps + the active one: the paper's 13 for the proposed law (§IV-B)
     np.testing.assert_allclose(s.final_error, [3.0, 0.0, 4.0, 0.0, 0.0, 2.0], atol=1e-9)

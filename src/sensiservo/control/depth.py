@@ -32,6 +32,7 @@ from spatialmath import SE3
 
 from ..features import FeatureSet, line_depths, line_difference
 from ..features.point import point_rows
+from ..features.poses import pose_matrix
 from ..features.space import cross
 from . import kernels
 from .errors import ServoInputError
@@ -43,6 +44,7 @@ __all__ = [
     "DifferentialDepthEstimator",
     "TriangulationDepthEstimator",
     "ScaledDepthEstimator",
+    "matrix_update",
     "point_depth_eq30",
     "point_depth_lsq",
     "line_depth_eq31",
@@ -251,14 +253,15 @@ class DepthEstimator(ABC):
             notes.append(f"line {j}: depth from its points {a} and {b} (no parallax of its own)")
         return z0, okl, lt, oklt
 
-    def update(self, before: FeatureSet, after: FeatureSet, motion: SE3) -> DepthReport:
+    def update(self, before: FeatureSet, after: FeatureSet, motion: SE3 | np.ndarray) -> DepthReport:
         """Refine the estimate from the features before and after an executed ``motion``
-        (pose of the camera after the step in the frame before it)."""
+        (pose of the camera after the step in the frame before it: an ``SE3`` or its 4 x 4
+        matrix, as the loops give it)."""
         try:
             before.check_matches(after)
         except ValueError as e:
             raise ServoInputError(str(e)) from None
-        return self._observe(before, after, motion)
+        return self._observe(before, after, pose_matrix(motion))
 
     def _uninformative(self, features: FeatureSet, baseline: float) -> DepthReport:
         n, m = features.n_points, features.n_lines
@@ -266,7 +269,8 @@ class DepthEstimator(ABC):
         return DepthReport(np.zeros(n, bool), np.zeros(m, bool), np.zeros(m, bool), [msg])
 
     @abstractmethod
-    def _observe(self, before: FeatureSet, after: FeatureSet, motion: SE3) -> DepthReport: ...
+    def _observe(self, before: FeatureSet, after: FeatureSet, motion: np.ndarray) -> DepthReport:
+        """The update from ``motion``, the executed motion's 4 x 4 matrix."""
 
 
 class DifferentialDepthEstimator(DepthEstimator):
@@ -286,10 +290,10 @@ class DifferentialDepthEstimator(DepthEstimator):
         self.min_parallax = float(min_parallax)
 
     def _observe(self, before, after, motion):
-        baseline = float(np.linalg.norm(motion.t))
+        baseline = float(np.linalg.norm(motion[:3, 3]))
         if baseline < self.min_translation:
             return self._uninformative(after, baseline)
-        tw = motion.log(twist=True)  # constant body twist over the step (rates x T_c)
+        tw = SE3(motion, check=False).log(twist=True)  # constant body twist over the step (rates x T_c)
         v, w = tw[:3], tw[3:]
         x, y = after.points.T
         dx, dy = (after.points - before.points).T
@@ -360,7 +364,7 @@ class TriangulationDepthEstimator(DepthEstimator):
 
     def _observe(self, before, after, motion):
         self._window(after.n_points, after.n_lines)
-        Rm, tm = motion.R, motion.t
+        Rm, tm = motion[:3, :3], motion[:3, 3]
         if kernels.use_kernel(self.engine):
             n, m = after.n_points, after.n_lines
             zp, okp, z0, lt, okl = np.empty(n), np.empty(n, bool), np.empty(m), np.empty(m), np.empty(m, bool)
@@ -448,5 +452,14 @@ class ScaledDepthEstimator:
         k = self.scale
         return DepthEstimate(e.points * k, e.lines_z0 * k, None if e.lines_lt is None else e.lines_lt / k)
 
-    def update(self, before: FeatureSet, after: FeatureSet, motion: SE3) -> DepthReport:
-        return self.inner.update(before, after, motion)
+    def update(self, before: FeatureSet, after: FeatureSet, motion: SE3 | np.ndarray) -> DepthReport:
+        return matrix_update(self.inner)(before, after, pose_matrix(motion))
+
+
+def matrix_update(estimator):
+    """``update(before, after, motion (4 x 4))`` for the loops: this module's estimators take
+    the matrix; one whose ``update`` is redefined elsewhere is given an ``SE3``, as the
+    :class:`DepthEstimator` protocol has always given it."""
+    if type(estimator).update in (DepthEstimator.update, ScaledDepthEstimator.update):
+        return estimator.update
+    return lambda before, after, motion: estimator.update(before, after, SE3(motion, check=False))

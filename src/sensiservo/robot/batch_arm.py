@@ -178,10 +178,22 @@ class CompiledArm:
         q0 = np.asarray(q0, dtype=float)
         if q0.shape != (robot.n,):
             raise ValueError(f"q0 must be {robot.n} finite joint angles (rad)")
-        self.robot = robot
-        self.rng = rng if rng is not None else np.random.default_rng(0)
-        self._b = BatchArm(robot, q0[None], max_joint_step_deg=max_joint_step_deg, noise=noise, rngs=[self.rng], tol_m=tol_m, tol_rad=tol_rad)
-        self._one = np.zeros(1, int)
+        rng = rng if rng is not None else np.random.default_rng(0)
+        self._bind(BatchArm(robot, q0[None], max_joint_step_deg=max_joint_step_deg, noise=noise, rngs=[rng], tol_m=tol_m, tol_rad=tol_rad))
+
+    @classmethod
+    def of(cls, b: BatchArm) -> "CompiledArm":
+        """The arm of a one-row :class:`BatchArm`, sharing its state (what the single-scene
+        :class:`~sensiservo.sim.arm_mover.ArmMover` moves through the batched mover)."""
+        if len(b.q) != 1:
+            raise ValueError(f"CompiledArm.of: a one-row BatchArm, got {len(b.q)} rows")
+        arm = cls.__new__(cls)
+        arm._bind(b)
+        return arm
+
+    def _bind(self, b: BatchArm) -> None:
+        self.robot, self._b, self._one = b.chain, b, np.zeros(1, int)
+        self.rng = b.rngs[0] if b.rngs is not None else None
 
     @property
     def q(self) -> np.ndarray:
@@ -193,7 +205,12 @@ class CompiledArm:
 
     @property
     def measured_pose(self) -> SE3:
-        return SE3(self._b.measured(self._one)[0], check=False)
+        return SE3(self.measured_matrix, check=False)
+
+    @property
+    def measured_matrix(self) -> np.ndarray:
+        """The measured flange pose as a 4 x 4 matrix (no SE3 built)."""
+        return self._b.measured(self._one)[0]
 
     def camera_pose(self, T_ec: SE3) -> SE3:
         return self.measured_pose * T_ec

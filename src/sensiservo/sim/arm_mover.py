@@ -9,56 +9,18 @@ poses. If every try is refused the run stops safely with
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 from spatialmath import SE3
 
-from ..robot import CompiledArm, PaperSetup, PoseCommandArm, PoseCommandError, PoseNoise, execute_camera_step, paper_setup
-from .movers import MotionRefused
+from ..features.poses import pose_matrix
+from ..robot import CompiledArm, PaperSetup, PoseCommandArm, PoseCommandError, PoseNoise, execute_camera_step
+from .arm_rules import RETRIES, arm_setup, refused_after_retries
+from .batch_movers import BatchArmMover
+from .movers import MatrixMover, MotionRefused
 
 __all__ = ["ArmMover", "RETRIES", "arm_setup", "refused_after_retries"]
 
-RETRIES = 3  # a refused step is tried again at 1/2, 1/4 and 1/8 of its twist
-
-
-def refused_after_retries(first, retries: int) -> str:
-    """The refusal of a step the arm refused at full scale (``first``, its refusal) and at each
-    of ``retries`` halvings."""
-    tried = ", ".join(f"1/{2**k}" for k in range(1, retries + 1))
-    return f"{first}" + (f" (also refused at {tried} of the step)" if retries else "")
-
-
-@lru_cache(maxsize=16)
-def _setup(board_mm_deg: tuple | None, hand_eye_mm_deg: tuple | None) -> PaperSetup:
-    """A setup, built once per process and placement (it solves IK for the nominal joints;
-    nothing in it is mutated by the arms built from it)."""
-    return paper_setup(T_ec=_pose(hand_eye_mm_deg), T_base_target=_pose(board_mm_deg))
-
-
-def _pose(p: tuple | None) -> SE3 | None:
-    """``[x, y, z (mm), rotation vector (deg)]`` as an SE3 (None stays None: the default)."""
-    if p is None:
-        return None
-    p = np.asarray(p, dtype=float)
-    return SE3.Rt(SE3.EulerVec(np.radians(p[3:])).R, p[:3] * 1e-3)
-
-
-def arm_setup(board_mm_deg=None, hand_eye_mm_deg=None) -> PaperSetup:
-    """The (cached) setup for a board placement in the robot base frame and a hand-eye (camera
-    in the flange frame), each ``[x, y, z (mm), rx, ry, rz (rotation vector, deg)]``; None:
-    :data:`~sensiservo.robot.DEFAULT_T_BASE_TARGET` / :data:`~sensiservo.robot.DEFAULT_T_EC`.
-    Raises :class:`~sensiservo.robot.PoseCommandError` if the nominal desired pose (480 mm in
-    front of the board centre) is out of the arm's reach."""
-    return _setup(_key(board_mm_deg), _key(hand_eye_mm_deg))
-
-
-def _key(p) -> tuple | None:
-    """A hashable cache key for a pose list."""
-    return None if p is None else tuple(float(v) for v in p)
-
-
-class ArmMover:
+class ArmMover(MatrixMover):
     """Moves the camera with the arm of ``setup`` (default :func:`~sensiservo.robot.paper_setup`).
 
     :meth:`start`: the arm stands at the joints of ``T_desired`` (the camera's desired pose in
@@ -94,7 +56,9 @@ class ArmMover:
         self.T_desired = T_desired
         self.retries = int(retries)
         self.compiled = bool(compiled)
+        self.hand_eye_error = hand_eye_error
         self.arm: PoseCommandArm | CompiledArm | None = None
+        self._batch: BatchArmMover | None = None  # the compiled arm: a one-scene batched mover, the batched engine's code
 
     @classmethod
     def for_scenario(cls, sc, rng: np.random.Generator | None = None, compiled: bool = True) -> "ArmMover":
@@ -111,40 +75,57 @@ class ArmMover:
             compiled=compiled,
         )
 
-    def start(self, T_tc: SE3) -> SE3:
+    def start_matrix(self, T_tc: np.ndarray) -> np.ndarray:
         """Stand at the desired configuration, then joint-move to the flange pose that puts the
         camera at ``T_tc``: the configuration reached from the desired one along the Cartesian
         path (``continuous``), so each joint's turn (the wrist roll's 2 pi k) is the one the
         servo undoes on its way back, not an equivalent from which that way leaves the range."""
+        if self.compiled:
+            self._batch = BatchArmMover(
+                1, self.setup, self.noise, [self.hand_eye_error], self.max_joint_step_deg, self.T_desired, self.retries,
+            )  # fmt: skip
+            T, (reason,) = self._batch.start(np.zeros(1, int), T_tc[None], rngs=[self.rng])
+            self.arm = None if self._batch.arm is None else CompiledArm.of(self._batch.arm)
+            if reason is not None:
+                raise MotionRefused(reason)
+            return T[0]
         q0 = self.setup.q_desired
         if self.T_desired is not None:
             try:
                 q0 = self.setup.reach(self.T_desired)
             except PoseCommandError as e:
                 raise MotionRefused(f"desired pose: {e}") from None
-        make = self.setup.compiled_arm if self.compiled else self.setup.arm
-        self.arm = make(q0, noise=self.noise, rng=self.rng, max_joint_step_deg=self.max_joint_step_deg)
+        self.arm = self.setup.arm(q0, noise=self.noise, rng=self.rng, max_joint_step_deg=self.max_joint_step_deg)
         try:
             # continuous with the desired configuration: the servo's way back stays in the joint ranges
-            self.arm.move_to_pose(self.setup.ee_pose_for_camera(T_tc), continuous=True)
+            self.arm.move_to_pose(self.setup.ee_pose_for_camera(SE3(T_tc, check=False)), continuous=True)
         except PoseCommandError as e:
             raise MotionRefused(f"initial pose: {e}") from None
-        return self.setup.camera_in_target(self.arm.measured_pose)
+        return self.setup.camera_in_target(self.arm.measured_pose).A
 
-    def move(self, T_tc: SE3, step: SE3) -> tuple[SE3, SE3]:
+    def move_matrix(self, T_tc: np.ndarray, step: np.ndarray, twist: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """One camera ``step`` (its ``twist``, if given, scales the retries; else its logarithm)."""
         if self.arm is None:
             raise RuntimeError("ArmMover.move before start")
-        first, M = None, step
+        if self.compiled:
+            T, executed, (reason,) = self._batch.move(np.zeros(1, int), T_tc[None], step[None], None if twist is None else twist[None])
+            if reason is not None:
+                raise MotionRefused(reason)
+            return T[0], executed[0]
+        first, M = None, SE3(step, check=False)
         for k in range(self.retries + 1):
             try:
                 cs = execute_camera_step(self.arm, self.T_ec_believed, M)
                 break
             except PoseCommandError as e:
                 first = first or e
-                M = SE3.Exp(SE3(step).log(twist=True) * 0.5 ** (k + 1))
+                M = SE3.Exp(SE3(step, check=False).log(twist=True) * 0.5 ** (k + 1))
         else:
             raise MotionRefused(refused_after_retries(first, self.retries)) from None
-        return self.setup.camera_in_target(self.arm.measured_pose), cs.executed
+        return self.setup.camera_in_target(self.arm.measured_pose).A, cs.executed.A
 
     def state(self) -> dict:
-        return {"q": self.arm.q, "T_be": self.arm.measured_pose} if self.arm is not None else {}
+        """The joints and the measured flange pose (base frame, 4 x 4)."""
+        if self.arm is None:
+            return {}
+        return {"q": self.arm.q, "T_be": self.arm.measured_matrix if self.compiled else pose_matrix(self.arm.measured_pose)}

@@ -15,20 +15,12 @@ from __future__ import annotations
 import numpy as np
 from spatialmath import SE3
 
+from ..features.poses import rigid_inverse
 from ..robot import BatchArm, PaperSetup, PoseCommandError, PoseNoise
 from ..robot.kinematics import se3_exp
-from .arm_mover import RETRIES, arm_setup, refused_after_retries
+from .arm_rules import RETRIES, arm_setup, refused_after_retries
 
 __all__ = ["BatchIdealMover", "BatchArmMover"]
-
-
-def _inv(T: np.ndarray) -> np.ndarray:
-    """Inverses of rigid transforms ``(k, 4, 4)``."""
-    out = np.zeros_like(T)
-    Rt = np.swapaxes(T[:, :3, :3], 1, 2)
-    out[:, :3, :3], out[:, 3, 3] = Rt, 1.0
-    out[:, :3, 3] = -np.einsum("kij,kj->ki", Rt, T[:, :3, 3])
-    return out
 
 
 class BatchIdealMover:
@@ -75,7 +67,7 @@ class BatchArmMover:
         T_ec = np.asarray(self.setup.T_ec.A, float)
         self.T_ec = T_ec
         self.T_ec_b = np.stack([T_ec if e is None else T_ec @ np.asarray(e.A, float) for e in he])  # believed
-        self.T_ec_b_inv = _inv(self.T_ec_b)
+        self.T_ec_b_inv = rigid_inverse(self.T_ec_b)
         self.T_bt = np.asarray(self.setup.T_base_target.A, float)
         self.T_tb = np.linalg.inv(self.T_bt)
         self.T_ce = np.linalg.inv(T_ec)
@@ -119,9 +111,9 @@ class BatchArmMover:
                 reasons[i] = f"initial pose: {e}"
         return self._camera(self.arm.measured(idx)), reasons
 
-    def move(self, idx, T, step, twist):
+    def move(self, idx, T, step, twist=None):
         """:meth:`ArmMover.move` for rows ``idx``: ``step (k, 4, 4)`` = ``SE3.Exp(twist)``; a refused
-        step is retried at 1/2, 1/4, ... of ``twist``. Returns the new true camera poses, the
+        step is retried at 1/2, 1/4, ... of ``twist`` (None: the steps' logarithms, when needed). Returns the new true camera poses, the
         executed motions (from the measured poses, through the believed hand-eye) and the reasons."""
         idx = np.asarray(idx)
         k = len(idx)
@@ -144,10 +136,12 @@ class BatchArmMover:
             rows = rows[failed]
             if not len(rows):
                 break
+            if twist is None:  # only a refused step needs its twist
+                twist = np.stack([SE3(S, check=False).log(twist=True) for S in step])
             M = se3_exp(twist[rows] * 0.5 ** (r + 1))
         reasons: list[str | None] = [None] * k
         for i in np.flatnonzero(~done):
             reasons[i] = refused_after_retries(first[i], self.retries)
         T_be1 = self.arm.measured(idx)
-        executed = _inv(T_be0 @ self.T_ec_b[idx]) @ (T_be1 @ self.T_ec_b[idx])
+        executed = rigid_inverse(T_be0 @ self.T_ec_b[idx]) @ (T_be1 @ self.T_ec_b[idx])
         return self._camera(T_be1), executed, reasons

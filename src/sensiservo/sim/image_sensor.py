@@ -12,13 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from spatialmath import SE3
 
 from ..features import FeatureSet
 from ..vision import Camera
 from ..vision.extract import ExtractParams, extract, track
 from ..vision.markers import detect_markers
-from .sensors import Observation, true_border_px
+from .sensors import MatrixSensor, Observation, true_border_px
 from .render import RenderSettings, render
 from .scene import MarkerTarget, RectangleTarget
 
@@ -26,7 +25,7 @@ __all__ = ["ImageSensor"]
 
 
 @dataclass
-class ImageSensor:
+class ImageSensor(MatrixSensor):
     camera: Camera = field(default_factory=Camera.Example)
     settings: RenderSettings = field(default_factory=RenderSettings)
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
@@ -49,7 +48,7 @@ class ImageSensor:
         self._previous = None
         self.images.clear()
 
-    def observe(self, target: RectangleTarget, T_tc: SE3, hint: np.ndarray | None = None) -> Observation:
+    def observe_matrix(self, target: RectangleTarget, T_tc: np.ndarray, hint: np.ndarray | None = None) -> Observation:
         """Render, then extract: a local search (:func:`~sensiservo.vision.extract.track`) around
         ``hint`` (predicted normalized points) or the previous corners, and the full-frame
         pipeline when there is neither or the local search fails."""
@@ -76,7 +75,7 @@ class ImageSensor:
         self._previous = ex.features
         return Observation(ex.features, None, border, ex.corners_px, (self.camera.width, self.camera.height))
 
-    def _render(self, target: RectangleTarget, T_tc: SE3) -> np.ndarray:
+    def _render(self, target: RectangleTarget, T_tc: np.ndarray) -> np.ndarray:
         """The camera image seen from ``T_tc`` (the project's renderer; another world's sensor
         overrides this, the measurement stays the same)."""
         return render(target, T_tc, self.camera, self.settings, self.rng)

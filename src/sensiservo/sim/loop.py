@@ -27,16 +27,18 @@ import numpy as np
 from spatialmath import SE3
 
 from ..control import DepthEstimator, ServoInputError, ServoLaw, StepResult, TriangulationDepthEstimator
+from ..control.depth import matrix_update
 from ..features import FeatureSet
+from ..features.poses import pose_matrix
 from ..robot.kinematics import se3_exp
 from ..vision import Camera
 from . import stops
 from .active import AUTO, PAPER_ACTIVE_STEP_MM, resolve_active_step
 from .gate import GATE, predict_points, rejected
 from .guard import Guard, depth_median, feature_error
-from .movers import IdealMover, MotionRefused, Mover
+from .movers import IdealMover, MotionRefused, Mover, matrix_mover
 from .scene import RectangleTarget, pose_error_mm_deg
-from .sensors import ExactSensor, Observation, Sensor
+from .sensors import ExactSensor, Observation, Sensor, matrix_observe
 
 __all__ = ["LoopResult", "run_loop", "run_feature_loop", "refused_note", "PAPER_ACTIVE_STEP_MM"]
 
@@ -52,13 +54,23 @@ class LoopResult:
     converged: bool
     steps: int  # servo steps executed (the active step not counted)
     reason: str  # a stop reason of sim.stops: "converged", "max_steps", "features_lost: ...", ...
-    poses: list[SE3] = field(default_factory=list)  # true camera poses in the target frame, from the initial one
+    # true camera poses in the target frame, from the initial one, as 4 x 4 matrices (``poses``: as SE3)
+    pose_matrices: list[np.ndarray] = field(default_factory=list)
     observations: list[Observation] = field(default_factory=list)
     results: list[StepResult] = field(default_factory=list)
     depth_reports: list = field(default_factory=list)
     depths: list = field(default_factory=list)  # the estimate used by each servo step
     mover_states: list[dict] = field(default_factory=list)  # per pose: what the mover reports (joints, end-effector pose)
     desired: FeatureSet | None = None
+    _poses: list[SE3] = field(default_factory=list, init=False, repr=False, compare=False)
+
+    @property
+    def poses(self) -> list[SE3]:
+        """The true camera poses (target frame) as ``SE3``, built on first use: the loop itself
+        carries matrices (:mod:`sensiservo.features.poses`)."""
+        if len(self._poses) != len(self.pose_matrices):
+            self._poses = [SE3(A, check=False) for A in self.pose_matrices]
+        return self._poses
 
     @property
     def features(self) -> list[FeatureSet]:
@@ -117,12 +129,14 @@ def run_loop(
     """
     law.reset()
     estimator = estimator or TriangulationDepthEstimator()
+    # the hot path speaks 4 x 4 matrices; a sensor, mover or estimator of the SE3 protocols only is adapted
+    observe, (start, move), update = matrix_observe(sensor), matrix_mover(mover), matrix_update(estimator)
     # the gate and the guard check the estimator's own depths: a ScaledDepthEstimator's factor
     # models an error in what the *law* is given, not in the sensing
     own = getattr(estimator, "inner", estimator)
     out = LoopResult(converged=False, steps=0, reason=stops.MAX_STEPS)
     if desired is None:
-        obs_d = sensor.observe(target, T_desired)
+        obs_d = observe(target, pose_matrix(T_desired))
         if obs_d.features is None:
             out.reason = stops.at_desired_pose(obs_d.reason)
             return out
@@ -132,19 +146,19 @@ def run_loop(
         sensor.reset()
 
     try:
-        T = mover.start(T_initial)
+        T = start(pose_matrix(T_initial))
     except MotionRefused as e:
         out.reason = stops.reason(stops.MOTION_REFUSED, e)
         return out
-    out.poses.append(T)
+    out.pose_matrices.append(T)
     state = getattr(mover, "state", None)
     if state is not None:
         out.mover_states.append(state())
-    watch = None if guard is None else guard.watch(np.array([max(np.linalg.norm(T.t), np.linalg.norm(T_desired.t))]))
+    watch = None if guard is None else guard.watch(np.array([max(np.linalg.norm(T[:3, 3]), np.linalg.norm(pose_matrix(T_desired)[:3, 3]))]))
     scene = np.zeros(1, dtype=int)
 
-    def sense(T: SE3, hint=None) -> FeatureSet | None:
-        obs = sensor.observe(target, T, hint) if hint is not None else sensor.observe(target, T)
+    def sense(T: np.ndarray, hint=None) -> FeatureSet | None:
+        obs = observe(target, T, hint)
         out.observations.append(obs)
         if obs.features is None:
             out.reason = stops.reason(stops.FEATURES_LOST, obs.reason)
@@ -155,7 +169,7 @@ def run_loop(
         return out
     first = out.observations[-1]
     active = resolve_active_step(active_step_mm, first.corners_px, first.image_size)
-    motions = [SE3.Trans(active * 1e-3)] if active is not None else []
+    motions = [] if active is None else [np.concatenate([active * 1e-3, np.zeros(3)])]  # the active step's twist
     for k in range(max_steps + len(motions)):
         if k >= len(motions):  # a servo step
             try:
@@ -170,26 +184,28 @@ def run_loop(
             if res.converged:
                 out.converged, out.reason = True, stops.CONVERGED
                 return out
-            step = SE3(se3_exp(res.twist[None])[0], check=False)  # SE3.Exp, compiled (~30 us less a step)
+            twist = res.twist
+            step = se3_exp(twist[None])[0]  # SE3.Exp, compiled
             if watch is not None:
                 z = own.estimate
                 zmed = np.full(1, np.nan) if z is None else depth_median(z.points, z.lines_z0)[None]
                 err = feature_error(f.points, desired.points)[None]
-                (stop,) = watch.check(scene, err, zmed, np.array([np.linalg.norm((T * step).t)]))
+                (stop,) = watch.check(scene, err, zmed, np.array([np.linalg.norm(T[:3, :3] @ step[:3, 3] + T[:3, 3])]))
                 if stop is not None:  # the step is not executed
                     out.reason = stop
                     return out
             out.steps += 1
         else:
-            step = motions[k]
+            twist = motions[k]
+            step = se3_exp(twist[None])[0]  # a pure translation
         try:
-            T, executed = mover.move(T, step)
+            T, executed = move(T, step, twist)
         except MotionRefused as e:  # a world's refusal may name its own kind (reach, collision, physics)
             alt = law.fallback_step(f, desired, estimator.estimate) if k >= len(motions) else None
             moved = None
             if alt is not None and not alt.converged:  # the law's fallback step, once (ServoLaw.fallback_step)
                 try:
-                    moved = mover.move(T, SE3(se3_exp(alt.twist[None])[0], check=False))
+                    moved = move(T, se3_exp(alt.twist[None])[0], alt.twist)
                 except MotionRefused:
                     pass
             if moved is None:
@@ -197,13 +213,13 @@ def run_loop(
                 return out
             T, executed = moved
             res.diagnostics.notes.append(refused_note(e))
-        out.poses.append(T)
+        out.pose_matrices.append(T)
         if state is not None:
             out.mover_states.append(state())
         z = own.estimate
         predicted, usable = None, False
         if z is not None and len(z.points) == f.n_points:
-            predicted, usable = predict_points(f.points, z.points, executed.R, executed.t)
+            predicted, usable = predict_points(f.points, z.points, executed[:3, :3], executed[:3, 3])
         f_new = sense(T, predicted if usable else None)
         if f_new is None:
             return out
@@ -212,7 +228,7 @@ def run_loop(
             out.observations[-1] = Observation(None, stops.gate_rejected(float(dev), gate), out.observations[-1].min_border_px)
             out.reason = stops.reason(stops.FEATURES_LOST, out.observations[-1].reason)
             return out
-        out.depth_reports.append(estimator.update(f, f_new, executed))
+        out.depth_reports.append(update(f, f_new, executed))
         f = f_new
     return out
 

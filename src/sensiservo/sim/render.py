@@ -52,6 +52,7 @@ import cv2
 import numpy as np
 from spatialmath import SE3
 
+from ..features.poses import pose_matrix, rigid_inverse
 from ..vision import Camera
 from .clutter import clutter_layout, draw_clutter, shadow_factor
 from .scene import MarkerTarget, RectangleTarget
@@ -162,14 +163,13 @@ def _gain_map(width: int, height: int, gradient: float, angle_deg: float) -> np.
 # ---------------------------------------------------------------------------------------------
 
 
-def _plane_homography(T_tc: SE3) -> np.ndarray:
+def _plane_homography(T_tc: SE3 | np.ndarray) -> np.ndarray:
     """``H`` with ``(x, y, 1) ~ H (X, Y, 1)``: target plane (m) -> normalized image plane."""
-    T_ct = T_tc.inv()
-    R, t = T_ct.R, T_ct.t
-    return np.column_stack([R[:, 0], R[:, 1], t])
+    T_ct = rigid_inverse(pose_matrix(T_tc))
+    return np.column_stack([T_ct[:3, 0], T_ct[:3, 1], T_ct[:3, 3]])
 
 
-def pixel_footprint_m(T_tc: SE3, camera: Camera, point=(0.0, 0.0)) -> tuple[float, float]:
+def pixel_footprint_m(T_tc: SE3 | np.ndarray, camera: Camera, point=(0.0, 0.0)) -> tuple[float, float]:
     """``(b_X, b_Y)``: the length (m) along the target's X and Y axes that one image pixel
     spans *across* an edge of constant X (resp. Y) at the plane point ``point`` (distortion
     ignored). Used for the anti-aliasing filter and the texture resolution."""
@@ -192,13 +192,13 @@ def pixel_footprint_m(T_tc: SE3, camera: Camera, point=(0.0, 0.0)) -> tuple[floa
 
 def render(
     target: RectangleTarget,
-    T_tc: SE3,
+    T_tc: SE3 | np.ndarray,
     camera: Camera,
     settings: RenderSettings | None = None,
     rng: np.random.Generator | None = None,
 ) -> np.ndarray:
     """Render the camera image (uint8, ``camera.height x camera.width``) seen from ``T_tc``
-    (the camera frame in the target frame).
+    (the camera frame in the target frame: an ``SE3`` or its 4 x 4 matrix).
 
     Parts of the scene outside the field of view are simply not in the image. Raises
     ``ValueError`` when a corner of the target is behind the camera (z <= 0) or the board does
@@ -206,8 +206,10 @@ def render(
     ``settings.noise_gray > 0``).
     """
     settings = settings or RenderSettings()
-    if not isinstance(T_tc, SE3):
-        raise TypeError("render: T_tc must be a spatialmath SE3")
+    try:
+        T_tc = pose_matrix(T_tc)
+    except TypeError as e:
+        raise TypeError(f"render: T_tc: {e}") from None
     P = target.corners_camera(T_tc)
     if np.any(P[:, 2] <= 0):
         raise ValueError("render: a target corner is behind the camera (z <= 0)")

@@ -22,6 +22,7 @@ from spatialmath import SE3
 
 from ..control.depth import DepthEstimate
 from ..features import RECTANGLE_AREAS, FeatureSet, line_depths
+from ..features.poses import pose_matrix
 from ..features.target import TARGET_HEIGHT_M, TARGET_WIDTH_M
 from ..vision.markers import marker_cells
 
@@ -52,9 +53,11 @@ class RectangleTarget:
         w, h = self.width / 2, self.height / 2
         return np.array([[-w, -h, 0.0], [w, -h, 0.0], [w, h, 0.0], [-w, h, 0.0]])
 
-    def corners_camera(self, T_tc: SE3) -> np.ndarray:
-        """Corners in the camera frame, (4, 3): ``R^T (P - t)`` for ``T_tc = (R, t)``."""
-        return (self.corners() - T_tc.t) @ T_tc.R
+    def corners_camera(self, T_tc: SE3 | np.ndarray) -> np.ndarray:
+        """Corners in the camera frame, (4, 3): ``R^T (P - t)`` for ``T_tc = (R, t)`` (an ``SE3``
+        or its 4 x 4 matrix)."""
+        A = pose_matrix(T_tc)
+        return (self.corners() - A[:3, 3]) @ A[:3, :3]
 
     def features(self, T_tc: SE3) -> FeatureSet:
         """Exact features seen from camera pose ``T_tc``; raises ``ValueError`` if a corner is behind the camera."""

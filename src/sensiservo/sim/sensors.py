@@ -21,10 +21,11 @@ import numpy as np
 from spatialmath import SE3
 
 from ..features import FeatureSet
+from ..features.poses import pose_matrix
 from ..vision import Camera
 from .scene import RectangleTarget
 
-__all__ = ["Observation", "Sensor", "ExactSensor", "true_corners_px", "border_px", "true_border_px"]
+__all__ = ["Observation", "Sensor", "MatrixSensor", "matrix_observe", "ExactSensor", "true_corners_px", "border_px", "true_border_px"]
 
 
 @dataclass
@@ -46,7 +47,27 @@ class Sensor(Protocol):
     def observe(self, target: RectangleTarget, T_tc: SE3, hint: np.ndarray | None = None) -> Observation: ...
 
 
-def true_corners_px(target: RectangleTarget, T_tc: SE3, camera: Camera) -> tuple[np.ndarray | None, float]:
+class MatrixSensor:
+    """A sensor that measures from the camera pose as a 4 x 4 matrix (:meth:`observe_matrix`,
+    what the loops call); :meth:`observe` is the :class:`Sensor` protocol on top of it."""
+
+    def observe(self, target: RectangleTarget, T_tc: SE3 | np.ndarray, hint: np.ndarray | None = None) -> Observation:
+        return self.observe_matrix(target, pose_matrix(T_tc), hint)
+
+    def observe_matrix(self, target: RectangleTarget, T_tc: np.ndarray, hint: np.ndarray | None = None) -> Observation:
+        raise NotImplementedError
+
+
+def matrix_observe(sensor: Sensor):
+    """``observe(target, T (4 x 4), hint)`` for the loops: a :class:`MatrixSensor`'s own
+    :meth:`~MatrixSensor.observe_matrix`, unless a subclass redefines :meth:`observe` (then that,
+    as for any other :class:`Sensor`, with the pose as an ``SE3``)."""
+    if isinstance(sensor, MatrixSensor) and type(sensor).observe is MatrixSensor.observe:
+        return sensor.observe_matrix
+    return lambda target, T, hint=None: sensor.observe(target, SE3(T, check=False), hint) if hint is not None else sensor.observe(target, SE3(T, check=False))
+
+
+def true_corners_px(target: RectangleTarget, T_tc: SE3 | np.ndarray, camera: Camera) -> tuple[np.ndarray | None, float]:
     """True corner pixels and their smallest distance (px) to the image border (< 0: outside;
     ``(None, -inf)`` when a corner is behind the camera)."""
     P = target.corners_camera(T_tc)
@@ -63,13 +84,13 @@ def border_px(uv: np.ndarray, camera: Camera) -> np.ndarray:
     return np.minimum.reduce([u.min(-1) + 0.5, camera.width - 0.5 - u.max(-1), v.min(-1) + 0.5, camera.height - 0.5 - v.max(-1)])
 
 
-def true_border_px(target: RectangleTarget, T_tc: SE3, camera: Camera) -> float:
+def true_border_px(target: RectangleTarget, T_tc: SE3 | np.ndarray, camera: Camera) -> float:
     """Smallest distance (px) of a true target corner to the image border (< 0: outside)."""
     return true_corners_px(target, T_tc, camera)[1]
 
 
 @dataclass
-class ExactSensor:
+class ExactSensor(MatrixSensor):
     """Exact projection of the corners, Gaussian pixel noise ``noise_px`` per coordinate, lines
     fitted through the (noisy) corners. A corner outside the image means features lost.
 
@@ -82,7 +103,7 @@ class ExactSensor:
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     believed: Camera | None = None
 
-    def observe(self, target: RectangleTarget, T_tc: SE3, hint: np.ndarray | None = None) -> Observation:
+    def observe_matrix(self, target: RectangleTarget, T_tc: np.ndarray, hint: np.ndarray | None = None) -> Observation:
         uv, border = true_corners_px(target, T_tc, self.camera)
         if uv is None:
             return Observation(None, "a corner is behind the camera", border)

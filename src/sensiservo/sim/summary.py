@@ -11,7 +11,7 @@ so a new per-run statistic is one field here plus its aggregate in ``sim.campaig
 
 >>> from spatialmath import SE3
 >>> from sensiservo.sim.loop import LoopResult
->>> r = LoopResult(converged=True, steps=4, reason="converged", poses=[SE3(), SE3.Trans(0.003, 0, 0.004)])
+>>> r = LoopResult(converged=True, steps=4, reason="converged", pose_matrices=[SE3().A, SE3.Trans(0.003, 0, 0.004).A])
 >>> s = RunSummary.from_loop(r, SE3())
 >>> s.steps, round(s.final_pos_err_mm, 6), s.final_error[:3]
 (5, 5.0, (3.0, 0.0, 4.0))

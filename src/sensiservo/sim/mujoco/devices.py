@@ -34,7 +34,8 @@ import numpy as np
 from spatialmath import SE3
 
 from ..image_sensor import ImageSensor
-from ..movers import MotionRefused
+from ...features.poses import rigid_inverse
+from ..movers import MatrixMover, MotionRefused
 from ..scene import RectangleTarget
 from ..sensors import ExactSensor, Observation
 from .world import (
@@ -48,15 +49,15 @@ from .world import (
 __all__ = ["MujocoMover", "MujocoImageSensor", "MujocoExactSensor", "world_devices", "world_for_scenario", "check_world_reach"]
 
 
-def _ensure_at(world: MujocoWorld, T_tc: SE3) -> None:
-    """Put the arm where the camera is at ``T_tc`` unless it is there already (1 um / 1 urad)."""
-    E = world.camera_pose().inv().A @ T_tc.A
+def _ensure_at(world: MujocoWorld, T_tc: np.ndarray) -> None:
+    """Put the arm where the camera is at ``T_tc`` (4 x 4) unless it is there already (1 um / 1 urad)."""
+    E = rigid_inverse(world.camera_pose().A) @ T_tc
     if np.linalg.norm(E[:3, 3]) <= 1e-6 and np.linalg.norm(_rotvec(E[:3, :3])) <= 1e-6:
         return
-    world.place(world.reach(T_tc, world.q))
+    world.place(world.reach(SE3(T_tc, check=False), world.q))
 
 
-def _unreachable(world: MujocoWorld, T_tc: SE3) -> Observation | None:
+def _unreachable(world: MujocoWorld, T_tc: np.ndarray) -> Observation | None:
     """None once the arm has put the camera at ``T_tc``; else the lost view that says why (both
     sensors observe from the camera pose MuJoCo then reports)."""
     try:
@@ -72,8 +73,8 @@ class MujocoExactSensor(ExactSensor):
 
     world: MujocoWorld | None = None
 
-    def observe(self, target: RectangleTarget, T_tc: SE3, hint: np.ndarray | None = None) -> Observation:
-        return _unreachable(self.world, T_tc) or super().observe(target, self.world.camera_pose(), hint)
+    def observe_matrix(self, target: RectangleTarget, T_tc: np.ndarray, hint: np.ndarray | None = None) -> Observation:
+        return _unreachable(self.world, T_tc) or super().observe_matrix(target, self.world.camera_pose().A, hint)
 
 
 @dataclass
@@ -89,10 +90,10 @@ class MujocoImageSensor(ImageSensor):
             self.desired_image = self.images[0]
         super().reset()
 
-    def observe(self, target: RectangleTarget, T_tc: SE3, hint: np.ndarray | None = None) -> Observation:
-        return _unreachable(self.world, T_tc) or super().observe(target, self.world.camera_pose(), hint)
+    def observe_matrix(self, target: RectangleTarget, T_tc: np.ndarray, hint: np.ndarray | None = None) -> Observation:
+        return _unreachable(self.world, T_tc) or super().observe_matrix(target, self.world.camera_pose().A, hint)
 
-    def _render(self, target: RectangleTarget, T_tc: SE3) -> np.ndarray:
+    def _render(self, target: RectangleTarget, T_tc: np.ndarray) -> np.ndarray:
         _ensure_at(self.world, T_tc)
         t0 = time.perf_counter()
         img = distorted_gray(self.world, self.camera)
@@ -129,7 +130,7 @@ def distorted_gray(world: MujocoWorld, camera) -> np.ndarray:
     return cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-class MujocoMover:
+class MujocoMover(MatrixMover):
     """Moves the camera with the MuJoCo arm (module docstring). ``T_desired``: the arm first
     stands at the IK solution of the desired pose from its home posture (as the paper taught
     the desired view), then at the initial pose's, reached from there. ``hand_eye_error`` ``E``:
@@ -164,13 +165,13 @@ class MujocoMover:
         self.keep_view = False  # render a third-person view at the first pose (``first_view``)
         self.first_view: np.ndarray | None = None
 
-    def start(self, T_tc: SE3) -> SE3:
+    def start_matrix(self, T_tc: np.ndarray) -> np.ndarray:
         w = self.world
         w.reset()
         try:
             q_d = w.reach(self.T_desired, w.q_home)
             w.place(q_d)
-            q_i = w.reach(T_tc, q_d)
+            q_i = w.reach(SE3(T_tc, check=False), q_d)
         except WorldError as e:
             raise MotionRefused(str(e)) from None
         w.place(q_i)
@@ -180,9 +181,9 @@ class MujocoMover:
         self.max_joint_speed, self._q_target = 0.0, None
         self._active_pending = True  # the loop's first move is the active step
         self.frames = 0
-        return w.camera_pose()
+        return w.camera_pose().A
 
-    def move(self, T_tc: SE3, step: SE3) -> tuple[SE3, SE3]:
+    def move_matrix(self, T_tc: np.ndarray, step: np.ndarray, twist: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         w = self.world
         F0 = w.body_pose()
         t0 = time.perf_counter()
@@ -190,22 +191,22 @@ class MujocoMover:
             if self.mode == "step":
                 self._step(F0, step)
             elif self._active_pending:  # the active step: a displacement, made in one second
-                tw = SE3(step).log(twist=True)
+                tw = SE3(step, check=False).log(twist=True)
                 for _ in range(max(1, int(round(self.rate_hz)))):
                     self._frame(tw, delay=False)
             else:
-                self._frame(SE3(step).log(twist=True))
+                self._frame(SE3(step, check=False).log(twist=True))
             self._active_pending = False
         finally:
             self.physics_s.append(time.perf_counter() - t0)
         F1 = w.body_pose()
         Tb = self.T_fb.A
         executed = np.linalg.inv(Tb) @ np.linalg.inv(F0) @ F1 @ Tb
-        return w.camera_pose(), SE3(executed, check=False)
+        return w.camera_pose().A, executed
 
-    def _step(self, F0: np.ndarray, step: SE3) -> None:
+    def _step(self, F0: np.ndarray, step: np.ndarray) -> None:
         w = self.world
-        goal = F0 @ (self.T_fb * SE3(step) * self.T_fb.inv()).A
+        goal = F0 @ (self.T_fb * SE3(step, check=False) * self.T_fb.inv()).A
         try:
             q = w.ik(goal, w.q)
         except WorldError as e:
@@ -246,7 +247,7 @@ class MujocoMover:
 
     def state(self) -> dict:
         w = self.world
-        return {"q": w.q, "T_be": SE3(w.body_pose(), check=False)}
+        return {"q": w.q, "T_be": w.body_pose()}
 
 
 # -- building the world of a scenario ---------------------------------------------------------------
