@@ -1,0 +1,72 @@
+"""The prediction gate against geometry: after a known camera motion a point of the same target
+lies on the image of its viewing ray; the gate accepts what a depth within its factor explains
+and rejects a point off its ray or along it beyond any plausible depth."""
+
+import numpy as np
+import pytest
+from spatialmath import SE3
+
+from sensiservo.sim.gate import DEPTH_FACTOR, predict_points, predicted_span, rejected
+
+
+def project(P):
+    return P[:, :2] / P[:, 2:3]
+
+
+@pytest.fixture
+def scene():
+    rng = np.random.default_rng(5)
+    P0 = np.column_stack([rng.uniform(-0.2, 0.2, (4, 2)), rng.uniform(0.6, 1.0, 4)])  # camera frame, before
+    M = SE3.Trans(0.05, -0.02, 0.15) * SE3.RPY(0.05, -0.08, 0.1)  # the camera after, in the frame before
+    P1 = (M.inv() * P0.T).T  # spatialmath's algebra, not the gate's
+    return P0, M, P1
+
+
+def gate_of(P0, z_est, M, measured, gate):
+    pts = project(P0)
+    pred, usable = predict_points(pts, z_est, M.R, M.t)
+    return rejected(measured, pred, usable, gate, predicted_span(pts, z_est, M.R, M.t))
+
+
+@pytest.mark.parametrize("factor", [0.55, 0.8, 1.0, 1.3, 1.9])
+def test_a_depth_error_within_the_factor_is_not_a_rejection(scene, factor):
+    P0, M, P1 = scene
+    bad, dev = gate_of(P0, P0[:, 2] * factor, M, project(P1), gate=1e-3)  # a gate of ~2 px
+    assert not bad and dev < 1e-9
+    if factor != 1.0:  # the one-point prediction of that depth is itself off by more than the gate
+        pred, usable = predict_points(project(P0), P0[:, 2] * factor, M.R, M.t)
+        assert rejected(project(P1), pred, usable, 1e-3)[0]
+
+
+def test_a_point_off_its_ray_is_rejected_by_its_distance(scene):
+    P0, M, P1 = scene
+    meas = project(P1)
+    ray = project((M.inv() * (P0 * 1.7).T).T)[1] - project((M.inv() * (P0 / 1.7).T).T)[1]  # point 1's epipolar direction
+    normal = np.array([-ray[1], ray[0]]) / np.linalg.norm(ray)
+    meas[1] += 0.02 * normal  # a wrong target: 0.02 across the epipolar line
+    bad, dev = gate_of(P0, P0[:, 2], M, meas, gate=0.01)
+    assert bad and dev == pytest.approx(0.02, abs=1e-9)
+
+
+def test_a_point_along_its_ray_beyond_any_plausible_depth_is_rejected(scene):
+    P0, M, P1 = scene
+    far = P0.copy()
+    far[2] *= 3 * DEPTH_FACTOR  # what point 2 would look like were it 6x deeper
+    meas = project(P1)
+    meas[2] = project((M.inv() * far.T).T)[2]
+    ends = project((M.inv() * (P0 * DEPTH_FACTOR).T).T)[2]  # the far end of the span
+    bad, dev = gate_of(P0, P0[:, 2], M, meas, gate=1e-3)
+    assert bad and dev == pytest.approx(np.linalg.norm(meas[2] - ends), rel=1e-9)
+
+
+def test_an_end_behind_the_camera_shortens_the_span(scene):
+    P0, _, _ = scene
+    M = SE3.Trans(0.0, 0.0, 0.5)  # forward past half the nearest depth (0.6-1.0 m / 2)
+    pts = project(P0)
+    near, far = predicted_span(pts, P0[:, 2], M.R, M.t)
+    pred, usable = predict_points(pts, P0[:, 2], M.R, M.t)
+    assert usable
+    behind = P0[:, 2] / DEPTH_FACTOR <= 0.5
+    assert behind.any()
+    np.testing.assert_array_equal(near[behind], pred[behind])
+    np.testing.assert_allclose(far, project((M.inv() * (P0 * DEPTH_FACTOR).T).T), atol=1e-12)
