@@ -32,8 +32,10 @@ def cli(*args, timeout=120):
 
 
 def run_api(cfg, out, **kw):
+    """Run a campaign, finalize it; its rows as typed dicts."""
     cp.execute(cfg, out, cp.open_campaign(cfg, out), **kw)
-    return cp.finalize(cfg, out)
+    cp.finalize(cfg, out)
+    return cp.read_results(Path(out) / "results.csv", cfg.methods)
 
 
 def det(rows):
@@ -527,7 +529,8 @@ def test_a_torn_last_line_is_no_row_and_is_not_duplicated_on_resume(tmp_path):
     todo = cp.open_campaign(cfg, out, resume=True)
     assert todo == [3] and path.read_text() == kept  # the torn tail and the incomplete trial dropped
     cp.execute(cfg, out, todo)
-    got = cp.finalize(cfg, out)
+    cp.finalize(cfg, out)
+    got = cp.read_results(path, cfg.methods)
     assert det(got) == det(ref) and [r["trial"] for r in got] == [0, 0, 1, 1, 2, 2, 3, 3]
 
 

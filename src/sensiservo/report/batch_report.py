@@ -1,8 +1,10 @@
 """``report.html`` of ``sensiservo campaign`` and ``sensiservo suite``: the statistics, the
-success-rate maps and step CDFs, and every failure with the file and command that rerun it.
+success-rate maps and step CDFs, and the failures with the file and command that rerun them.
 
 A campaign's page is built from its files only (``results.csv`` of each part, the figures
-beside it), like its summary. A failure is a run that did not converge (or raised); the first
+beside it), like its summary, read as columns (``sim.campaign.results.read_columns``: bounded
+memory at 10^6 trials). A failure is a run that did not converge (or raised); the first
+:data:`MAX_LISTED` of each part are listed (with the count of all), the first
 :data:`MAX_RERUN` failed trials of each part get their scenario written to
 ``failures/trial-<i>.toml`` (a suite's failed cases to ``failures/<case>.toml``), with the
 ``sensiservo run`` command that reruns them (:mod:`.rerun`).
@@ -13,7 +15,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..sim.campaign import RESULTS_FILE, read_results
+import numpy as np
+
+from ..sim.campaign import RESULTS_FILE
+from ..sim.campaign.columns import as_columns
+from ..sim.campaign.results import read_columns
 from ..sim.campaign.trials import make_trial, trial_scenario
 from . import page as pg
 from .campaign import plot_steps_cdf
@@ -22,6 +28,7 @@ from .replay import run_command, write_scenario
 __all__ = ["MAX_RERUN", "write_campaign_report", "write_suite_report"]
 
 MAX_RERUN = 100  # scenario files per part: enough to look at, not one per trial of a bad study
+MAX_LISTED = 1000  # failed runs listed per part (the page of a 10^6-trial study stays readable)
 
 
 def _pct(v) -> str:
@@ -46,13 +53,15 @@ def _stats_table(summary: dict) -> str:
     return pg.table(head, rows)
 
 
-def _campaign_failures(part, rows: list[dict], base: Path) -> str:
-
-    bad = [r for r in rows if not r["converged"]]
-    if not bad:
+def _campaign_failures(part, rows, base: Path) -> str:
+    """The runs that did not converge: the first :data:`MAX_LISTED` listed (read back whole from
+    the results file, only those), the count of all. ``rows``: ``Columns`` or typed row dicts."""
+    c = as_columns(rows, part.cfg.methods)
+    bad_at = np.flatnonzero(~c.truth("converged"))
+    if not len(bad_at):
         return "<p>No failures: every run converged.</p>"
     cfg, files, out = part.cfg, {}, []
-    for r in bad:
+    for r in c.rows(bad_at[:MAX_LISTED]):
         i = r["trial"]
         if i not in files and len(files) < MAX_RERUN:
             files[i] = write_scenario(trial_scenario(cfg, make_trial(cfg, i)), part.out / "failures" / f"trial-{i:05d}.toml")
@@ -61,7 +70,8 @@ def _campaign_failures(part, rows: list[dict], base: Path) -> str:
         why = r["stop_reason"] if r["status"] == "ok" else f"raised: {r['error']}"
         cmd = pg.Raw(f'<a href="{pg.esc(pg.rel(f, base))}">{pg.esc(f.name)}</a>: <code>{pg.esc(run_command(r["method"], pg.rel(f, base), cfg.mover, cfg.features_only))}</code>') if f else "(not written: over the limit)"
         out.append([r["trial"], r["method"], r["seed"], offset, why, r["steps"] if r["steps"] is not None else "-", cmd])
-    note = f"<p>{len(bad)} runs did not converge. Rerun one from the folder of this page (its scenario holds the trial's pose, errors and seed):</p>"
+    listed = f" The first {MAX_LISTED} are listed (all of them are in {RESULTS_FILE})." if len(bad_at) > MAX_LISTED else ""
+    note = f"<p>{len(bad_at)} runs did not converge.{listed} Rerun one from the folder of this page (its scenario holds the trial's pose, errors and seed):</p>"
     return note + pg.table(["trial", "method", "seed", "offset (mm, deg)", "stop reason", "steps", "rerun"], out, left=7)
 
 
@@ -80,7 +90,7 @@ def write_campaign_report(plan, summaries: dict[str, dict]) -> Path:
         parts.append(pg.section("Success-rate maps" if plan.study == "rotation" else "Success against the study's parameter",
                                 '<div class="grid2">' + "".join(pg.image(pg.rel(p, base), p.stem) for p in maps) + "</div>"))  # fmt: skip
     for part in plan.parts:
-        rows = read_results(part.out / RESULTS_FILE, part.cfg.methods)
+        rows = read_columns(part.out / RESULTS_FILE, part.cfg.methods)
         cdf = part.out / "campaign_steps_cdf.png"
         if plan.study is not None:  # a plain campaign's figures are already there
             plot_steps_cdf(rows, part.cfg.methods, cdf, title=f"{part.name}: steps to convergence (CDF)")

@@ -3,12 +3,12 @@ rows, summaries and domain cells; the statistics are ``sim.campaign.stats``').""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 from rich.table import Table
 
+from ..sim.campaign.columns import as_columns
 from ..sim.campaign.stats import wilson_interval
 from ..sim.campaign.studies import ROTATION, STUDIES, STUDY_GROUPS, Finished, Plan
 from .figures import METHOD_COLORS
@@ -61,13 +61,14 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_steps_cdf(rows: list[dict], methods, path: Path, title: str = "Steps to convergence (CDF over all trials)") -> Path:
-    """Per method, the fraction of its trials converged within k steps (failures never arrive)."""
-    plt = _plt()
+def plot_steps_cdf(rows, methods, path: Path, title: str = "Steps to convergence (CDF over all trials)") -> Path:
+    """Per method, the fraction of its trials converged within k steps (failures never arrive).
+    ``rows``: ``sim.campaign.columns.Columns`` (what ``read_columns`` reads) or typed row dicts."""
+    plt, c = _plt(), as_columns(rows, methods)
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for m in methods:
-        R = [r for r in rows if r["method"] == m]
-        steps = np.sort([r["steps"] for r in R if r["converged"]])
+        R = c.of_method(m)
+        steps = np.sort(R["steps"][R.truth("converged")])
         if len(R) and len(steps):
             ax.step(np.concatenate([[0], steps]), np.arange(len(steps) + 1) / len(R), where="post", color=_color(m), label=f"{m} ({len(steps)}/{len(R)})")
     ax.set_xlabel("steps to converge (active step included)")
@@ -79,17 +80,18 @@ def plot_steps_cdf(rows: list[dict], methods, path: Path, title: str = "Steps to
     return _save(fig, Path(path))
 
 
-def plot_campaign(rows: list[dict], methods, out: Path, prefix: str = "campaign_") -> list[Path]:
-    """``campaign_steps_cdf.png``, ``campaign_errors.png``, ``campaign_success_vs_offset.png`` in ``out``."""
-    plt, out = _plt(), Path(out)
-    by = {m: [r for r in rows if r["method"] == m] for m in methods}
+def plot_campaign(rows, methods, out: Path, prefix: str = "campaign_") -> list[Path]:
+    """``campaign_steps_cdf.png``, ``campaign_errors.png``, ``campaign_success_vs_offset.png`` in
+    ``out``. ``rows``: ``sim.campaign.columns.Columns`` or typed row dicts."""
+    plt, out, c = _plt(), Path(out), as_columns(rows, methods)
+    by = {m: c.of_method(m) for m in methods}
     paths = []
 
-    paths.append(plot_steps_cdf(rows, methods, out / f"{prefix}steps_cdf.png"))
+    paths.append(plot_steps_cdf(c, methods, out / f"{prefix}steps_cdf.png"))
 
     fig, axs = plt.subplots(1, 2, figsize=(10, 4))
     for ax, key, label in ((axs[0], "final_pos_err_mm", "final position error (mm)"), (axs[1], "final_rot_err_deg", "final orientation error (deg)")):
-        vals = {m: np.array([r[key] for r in R if r["converged"]]) for m, R in by.items()}
+        vals = {m: R[key][R.truth("converged")] for m, R in by.items()}
         allv = np.concatenate([v for v in vals.values() if len(v)] or [np.zeros(1)])
         bins = np.linspace(0, max(float(np.percentile(allv, 99)), 1e-9), 30)
         for m, v in vals.items():
@@ -101,22 +103,24 @@ def plot_campaign(rows: list[dict], methods, out: Path, prefix: str = "campaign_
     paths.append(_save(fig, out / f"{prefix}errors.png"))
 
     fig, axs = plt.subplots(1, 2, figsize=(10, 4))
+    nb = int(min(6, max(1, c.n_trials() // 10)))
     for ax, key, label in ((axs[0], "offset_pos_mm", "initial offset, translation (mm)"), (axs[1], "offset_rot_deg", "initial offset, rotation angle (deg)")):
-        x_all = np.array([r[key] for r in rows if r[key] is not None and math.isfinite(r[key])])
-        nb = int(min(6, max(1, len(set(r["trial"] for r in rows)) // 10)))
+        x_all = c[key][c.present[key] & np.isfinite(c[key])]
         edges = np.unique(np.percentile(x_all, np.linspace(0, 100, nb + 1))) if len(x_all) else np.array([0.0, 1.0])
         for j, (m, R) in enumerate(by.items()):
+            x, ok = R[key], R.truth("converged")
             xs, ys, lo, hi = [], [], [], []
             for a, b in zip(edges[:-1], edges[1:]):
-                sel = [r for r in R if r[key] is not None and a <= r[key] <= b]
-                if not sel:
+                sel = R.present[key] & (a <= x) & (x <= b)
+                n = int(sel.sum())
+                if not n:
                     continue
-                k = sum(1 for r in sel if r["converged"])
-                w = wilson_interval(k, len(sel))
+                k = int((sel & ok).sum())
+                w = wilson_interval(k, n)
                 xs.append(0.5 * (a + b) + (j - (len(by) - 1) / 2) * 0.015 * (edges[-1] - edges[0]))
-                ys.append(k / len(sel))
-                lo.append(max(0.0, k / len(sel) - w[0]))  # (rounding can make these -1e-17)
-                hi.append(max(0.0, w[1] - k / len(sel)))
+                ys.append(k / n)
+                lo.append(max(0.0, k / n - w[0]))  # (rounding can make these -1e-17)
+                hi.append(max(0.0, w[1] - k / n))
             if xs:
                 ax.errorbar(xs, ys, yerr=[lo, hi], fmt="-o", ms=4, capsize=3, color=_color(m), label=m)
         ax.set_xlabel(label + " (equal-count bins)")

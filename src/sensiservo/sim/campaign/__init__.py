@@ -8,7 +8,8 @@ One module per job:
 - :mod:`.rows` -- the results file's schema; every outcome from a :class:`~sensiservo.sim.summary.RunSummary`;
 - :mod:`.engines` -- a unit of work trial by trial, or a batch of trials on the batched engine;
 - :mod:`.backends` -- serial, a local process pool, a Dask cluster (:func:`execute`);
-- :mod:`.results` -- ``results.csv``: appended, resumed, read back, finalized;
+- :mod:`.results` -- ``results.csv``: appended, resumed, read back (as typed columns), finalized;
+- :mod:`.columns` -- the rows as typed columns (numpy arrays), what the summary and figures read;
 - :mod:`.stats` -- per-method statistics with Wilson intervals (the summary of a results file);
 - :mod:`.studies` -- robustness studies, the rotation study, the plan of a command.
 
@@ -31,8 +32,10 @@ from .results import (
     finalize,
     load_config,
     open_campaign,
+    read_columns,
     read_results,
 )
+from .columns import Columns
 from .rows import CSV_FIELDS, failed_rows
 from .stats import method_stats, summarize, wilson_interval
 from .studies import STUDIES, STUDY_GROUPS, study_configs
@@ -64,6 +67,8 @@ __all__ = [
     "execute",
     "finalize",
     "read_results",
+    "read_columns",
+    "Columns",
     "load_config",
     "check_scheduler",
     "STUDIES",

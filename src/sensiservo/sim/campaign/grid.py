@@ -62,9 +62,13 @@ class DomainGrid:
     def n_cells(self) -> int:
         return len(self.roll_deg) * len(self.tilt_deg) * len(self.retreat_mm)
 
+    def cell_index(self, trial):
+        """The index in :attr:`cells` of trial ``trial`` (an int, or an array of them)."""
+        return trial % self.n_cells
+
     def cell(self, trial: int) -> tuple[float, float, float]:
         """The cell of trial ``trial``."""
-        return self.cells[trial % self.n_cells]
+        return self.cells[self.cell_index(trial)]
 
     def offset(self, trial: int, rng: np.random.Generator, T_desired: SE3) -> tuple[float, ...]:
         """The initial offset ``[dx, dy, dz (mm), rx, ry, rz (deg)]`` (camera pose in the desired

@@ -5,105 +5,303 @@ interruption, rewritten sorted when the campaign completes."""
 from __future__ import annotations
 
 import csv
+import io
+import itertools
 import json
 import os
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from dataclasses import replace as dc_replace
 from pathlib import Path
 
 import numpy as np
 
+from .columns import STAT_FIELDS, Columns, column_dtype
 from .config import CampaignConfig, CampaignError
-from .rows import CSV_FIELDS, format_value, parse_row
+from .rows import _TYPES, CSV_FIELDS, format_value
 
-__all__ = ["CONFIG_FILE", "RESULTS_FILE", "read_results", "write_rows", "load_config", "open_campaign", "finalize"]
+__all__ = ["CONFIG_FILE", "RESULTS_FILE", "read_results", "read_columns", "write_rows", "load_config", "open_campaign", "finalize"]
 
 CONFIG_FILE, RESULTS_FILE = "campaign.json", "results.csv"
 
 
-def _lines(f) -> Iterator[str]:
-    """The rows' lines of an open results file, each as written: a last line without its newline
-    (the tail of a write a SIGKILL cut short) is not a row, even if its fields happen to parse
-    (a number cut in the last column still does)."""
-    for line in f:
-        if line.endswith("\n"):
-            yield line
+CHUNK_CHARS = 1 << 22  # characters read at a time (about 9,000 rows): the reading's extra memory
 
 
-def _records(path: Path) -> Iterator[tuple[dict | None, str]]:
-    """``(typed row or None if it does not parse, raw line)`` for every whole line of ``path``
-    after its header; :class:`CampaignError` if the header is not :data:`CSV_FIELDS`."""
+def _header(f, path: Path) -> int:
+    """Read the header line of an open results file; its length in bytes. :class:`CampaignError`
+    if it is not :data:`CSV_FIELDS`."""
+    line = f.readline()
+    if tuple(next(csv.reader([line]), ())) != CSV_FIELDS:
+        raise CampaignError(f"{path} is not a sensiservo campaign results file (unexpected columns)")
+    return len(line.encode(f.encoding))
+
+
+def _chunks(f) -> Iterator[tuple[list[str | None], np.ndarray, bool]]:
+    """The rest of an open results file (text mode, ``newline=""``) in chunks of lines:
+    ``(lines, bytes, plain)`` -- each line without its newline, or None for a piece of the file
+    that a text-mode iteration reads as a line but that does not end in a newline (a lone
+    ``"\r"`` ends one); each piece's length in bytes; ``plain``: no quote or ``"\r"`` in the
+    chunk. A last line without its newline (the tail of a write a SIGKILL cut short) is not a
+    row, even if its fields happen to parse (a number cut in the last column still does), and
+    is not returned."""
+    carry = ""
+    while block := f.read(CHUNK_CHARS):
+        text = carry + block
+        cut = text.rfind("\n") + 1
+        text, carry = text[:cut], text[cut:]
+        if not text:
+            continue
+        if "\r" in text:  # (never written: rows.error_text removes it) what iteration would do
+            pieces = list(io.StringIO(text, newline=""))
+            lines = [p[:-1] if p.endswith("\n") else None for p in pieces]
+            yield lines, np.array([len(p.encode(f.encoding)) for p in pieces], np.int64), False
+            continue
+        lines = text[:-1].split("\n")
+        if text.isascii():
+            nbytes = np.fromiter(map(len, lines), np.int64, len(lines)) + 1
+        else:
+            nbytes = np.fromiter((len(line.encode(f.encoding)) for line in lines), np.int64, len(lines)) + 1
+        yield lines, nbytes, '"' not in text
+
+
+_NF = len(CSV_FIELDS)
+
+
+def _split(lines: list[str | None], plain: bool) -> tuple[np.ndarray, list[str]]:
+    """``(shaped, flat)``: which lines have every field, and their fields one after the other
+    (field ``j`` of the ``k``-th shaped line at ``k * _NF + j``). Each line is parsed on its own
+    (no field holds a newline: rows.error_text removes them), so an unclosed quote cannot
+    swallow the next rows."""
+    if plain:  # no quoting: a line's fields are its comma-separated parts
+        counts = np.fromiter(map(str.count, lines, itertools.repeat(",")), np.int64, len(lines))
+        shaped = counts == _NF - 1
+        good = lines if shaped.all() else itertools.compress(lines, shaped)
+        return shaped, ",".join(good).split(",")
+    shaped, flat = np.zeros(len(lines), bool), []
+    for i, line in enumerate(lines):
+        if line is None:
+            continue
+        if '"' in line or "\r" in line:
+            try:
+                fields = next(csv.reader([line + "\n"]), [])
+            except csv.Error:
+                continue
+        else:
+            fields = line.split(",")
+        if len(fields) == _NF:
+            shaped[i] = True
+            flat += fields
+    return shaped, flat
+
+
+def _typed(kind: type, col: list[str], keep: bool):
+    """``(values, present, bad)`` of a column's strings as :func:`~.rows.parse_row` types them
+    (``""``: absent; ``bad``: does not parse); ``keep`` False: only ``bad``."""
+    n = len(col)
+    if kind is bool:  # (never bad: "True" or not)
+        return np.fromiter(map("True".__eq__, col), bool, n), np.fromiter(map(bool, col), bool, n), None
+    dt = np.int64 if kind is int else np.float64
+    try:  # (numpy parses a str as int() / float() do)
+        vals = np.array(col, dt)
+        return (vals if keep else None), None, None
+    except (ValueError, OverflowError):
+        pass
+    vals, present, bad = np.zeros(n, dt), np.ones(n, bool), np.zeros(n, bool)
+    for i, v in enumerate(col):
+        if v == "":
+            present[i] = False
+            continue
+        try:
+            vals[i] = kind(v)  # an int beyond int64 does not fit: not a row here
+        except (ValueError, OverflowError):
+            bad[i] = True
+    return vals, present, bad
+
+
+@dataclass
+class _Scan:
+    """Every line of a results file after its header, typed: ``valid`` (whole, every field
+    typed), ``trial``, ``method`` (code into ``methods``, -1 if not one of them), the line's
+    byte ``offset`` and ``length``, and the ``values``/``present`` of the columns asked for."""
+
+    methods: tuple[str, ...]
+    valid: np.ndarray
+    trial: np.ndarray
+    method: np.ndarray
+    offset: np.ndarray
+    length: np.ndarray
+    values: dict[str, np.ndarray]
+    present: dict[str, np.ndarray]
+
+
+def _scan(path: Path, methods: Iterable[str] | None, fields: Iterable[str]) -> _Scan:
+    """Read ``path`` chunk by chunk (:data:`CHUNK_CHARS`) into a :class:`_Scan`: arrays of one
+    entry per line, nothing per row beyond them. ``methods`` None: every method in the file,
+    coded in the order of first appearance."""
+    fields = [k for k in CSV_FIELDS if k in set(fields) and k not in ("trial", "method")]
+    with path.open("rb") as fb:  # an upper bound of the lines, to fill arrays in place
+        n = sum(b.count(b"\n") + b.count(b"\r") for b in iter(lambda: fb.read(1 << 24), b""))
+    code = {m: i for i, m in enumerate(methods)} if methods is not None else {}
+    grow = methods is None
+    s = _Scan(
+        tuple(code), np.zeros(n, bool), np.zeros(n, np.int64), np.full(n, -1, np.int16), np.zeros(n, np.int64), np.zeros(n, np.int64),
+        {k: np.zeros(n, column_dtype(k)) for k in fields}, {k: np.ones(n, bool) for k in fields},
+    )  # fmt: skip
     with path.open(newline="") as f:
-        if tuple(next(csv.reader([f.readline()]), ())) != CSV_FIELDS:
-            raise CampaignError(f"{path} is not a sensiservo campaign results file (unexpected columns)")
-        current = [""]
+        pos, off = 0, _header(f, path)
+        for lines, nbytes, plain in _chunks(f):
+            k = len(lines)
+            s.offset[pos : pos + k] = off + np.cumsum(nbytes) - nbytes
+            s.length[pos : pos + k] = nbytes
+            off += int(nbytes.sum())
+            shaped, flat = _split(lines, plain)
+            at = pos + np.flatnonzero(shaped)
+            bad = np.zeros(len(at), bool)
+            for j, name in enumerate(CSV_FIELDS):
+                col, kind = flat[j::_NF], _TYPES[name]
+                if name == "method":
+                    if grow:
+                        for m in dict.fromkeys(col):
+                            code.setdefault(m, len(code))
+                    s.method[at] = [code.get(m, -1) for m in col]
+                elif name == "status" and name in s.values:
+                    s.values[name][at] = np.fromiter(map("ok".__eq__, col), bool, len(col))
+                elif kind is str:
+                    if name in s.values:
+                        s.values[name][at] = col
+                else:
+                    vals, present, b = _typed(kind, col, name in s.values or name == "trial")
+                    if b is not None:
+                        bad |= b
+                    if name == "trial":
+                        if present is not None:
+                            bad |= ~present  # (a row without its trial index is no row)
+                        s.trial[at] = vals
+                    elif name in s.values:
+                        s.values[name][at] = vals
+                        if present is not None:
+                            s.present[name][at] = present
+            s.valid[at] = ~bad
+            pos += k
+    s.methods = tuple(code)
+    cut = slice(0, pos)
+    for a in ("valid", "trial", "method", "offset", "length"):
+        setattr(s, a, getattr(s, a)[cut])
+    s.values = {k: v[cut] for k, v in s.values.items()}
+    s.present = {k: v[cut] for k, v in s.present.items()}
+    return s
 
-        def source() -> Iterator[str]:
-            for line in _lines(f):
-                current[0] = line
-                yield line
 
-        # one line per row: no field holds a newline (rows.error_text removes them), and only
-        # whole lines are read, so an unclosed quote cannot swallow the next rows
-        for fields in csv.reader(source()):
-            row = None
-            if len(fields) == len(CSV_FIELDS):
-                try:
-                    row = parse_row(dict(zip(CSV_FIELDS, fields)))
-                except ValueError:
-                    pass
-            yield row, current[0]
+def _first_rows(s: _Scan, sel: np.ndarray) -> np.ndarray:
+    """The lines ``sel`` (valid ones of known methods), each the first of its (trial, method) in
+    the file, sorted by trial and method."""
+    idx = np.flatnonzero(sel)
+    o = np.lexsort((idx, s.method[idx], s.trial[idx]))  # by trial, method, then place in the file
+    idx = idx[o]
+    t, m = s.trial[idx], s.method[idx]
+    first = np.ones(len(idx), bool)
+    first[1:] = (t[1:] != t[:-1]) | (m[1:] != m[:-1])
+    return idx[first]
+
+
+def _per_trial(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Of a sorted array of trial indices: the start of each trial's run and its length."""
+    starts = np.flatnonzero(np.r_[True, t[1:] != t[:-1]]) if len(t) else np.zeros(0, np.int64)
+    return starts, np.diff(np.r_[starts, len(t)])
+
+
+def read_columns(path: Path, methods: Iterable[str] | None = None, fields: Iterable[str] = STAT_FIELDS) -> Columns:
+    """The rows of ``results.csv`` as :class:`~.columns.Columns` (``fields``: the columns besides
+    trial and method), complete trials only (every one of ``methods``), sorted by trial and
+    method order; a torn last line (a killed writer), a line that does not parse and duplicates
+    (after the first row of a trial and method) are dropped. ``methods`` None: every method, a
+    trial's in the order their first rows appear. Bounded memory: the file is read in chunks, and
+    what is kept is the arrays (no row is held as a dict)."""
+    path = Path(path)
+    methods = tuple(methods) if methods is not None else None
+    if not path.exists():
+        empty = np.zeros(0, np.int64)
+        fields = [k for k in CSV_FIELDS if k in set(fields) and k not in ("trial", "method")]
+        return Columns(methods or (), empty, np.zeros(0, np.int16), {k: np.zeros(0, column_dtype(k)) for k in fields}, {k: np.zeros(0, bool) for k in fields}, path, empty, empty)
+    s = _scan(path, methods, fields)
+    idx = _first_rows(s, s.valid & (s.method >= 0))
+    t = s.trial[idx]
+    if methods is not None:
+        starts, counts = _per_trial(t)
+        idx = idx[np.repeat(counts == len(methods), counts)]
+    else:
+        idx = idx[np.lexsort((idx, t))]
+    cols = Columns(s.methods, s.trial[idx], s.method[idx], {}, {}, path, s.offset[idx], s.length[idx])
+    for k in list(s.values):  # one column at a time: at most one extra column in memory
+        cols.values[k] = s.values.pop(k)[idx]
+        cols.present[k] = s.present.pop(k)[idx]
+    return cols
 
 
 def read_results(path: Path, methods: Iterable[str] | None = None) -> list[dict]:
-    """Typed rows of ``results.csv``, complete trials only (every one of ``methods``), sorted by
-    trial and method order; a torn last line (a killed writer) and duplicates are dropped."""
-    path = Path(path)
-    if not path.exists():
-        return []
-    rows = [r for r, _ in _records(path) if r is not None]
-    order = {m: i for i, m in enumerate(methods)} if methods is not None else None
-    by_trial: dict[int, dict[str, dict]] = {}
-    for r in rows:
-        if order is None or r["method"] in order:
-            by_trial.setdefault(r["trial"], {}).setdefault(r["method"], r)
-    out = []
-    for i in sorted(by_trial):
-        got = by_trial[i]
-        if order is not None and len(got) != len(order):
-            continue
-        out += sorted(got.values(), key=lambda r: order[r["method"]]) if order else list(got.values())
-    return out
+    """Typed rows (:func:`~.rows.parse_row`) of ``results.csv``, as :func:`read_columns` selects
+    and orders them; one dict per row: for small files and tests (a campaign's end reads
+    :func:`read_columns`)."""
+    cols = read_columns(path, methods, fields=())
+    return cols.rows(np.arange(len(cols)))
+
+
+def _header_bytes(encoding: str) -> bytes:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(CSV_FIELDS)
+    return buf.getvalue().encode(encoding)
+
+
+def _copy_lines(src: Path, offset: np.ndarray, length: np.ndarray, dst: Path) -> np.ndarray:
+    """Write the header and the lines of ``src`` at ``offset`` (``length`` bytes each), in that
+    order, to ``dst``; their offsets in ``dst``. Lines that follow each other in ``src`` are
+    copied as one range (a file already in order is copied in blocks)."""
+    with src.open(newline="") as f:
+        enc = f.encoding
+    header = _header_bytes(enc)
+    with src.open("rb") as fin, dst.open("wb") as out:
+        out.write(header)
+        if len(offset):
+            brk = np.flatnonzero(offset[1:] != offset[:-1] + length[:-1]) + 1
+            starts = np.r_[0, brk]
+            ends = np.r_[brk, len(offset)]
+            begin, stop = offset[starts], offset[ends - 1] + length[ends - 1]
+            fd = fin.fileno()
+            for a, b in zip(begin.tolist(), stop.tolist()):
+                while a < b:
+                    piece = os.pread(fd, min(b - a, 1 << 24), a)
+                    if not piece:
+                        raise CampaignError(f"{src} changed while it was rewritten")
+                    out.write(piece)
+                    a += len(piece)
+    return len(header) + np.cumsum(length) - length
 
 
 def _keep_complete(path: Path, cfg: CampaignConfig, retry_failed: bool) -> np.ndarray:
     """Rewrite ``path`` (atomically) with only the whole, first-seen rows of trials below
-    ``cfg.trials`` that have every method (``retry_failed``: and no failed row); return a boolean
-    array, trial i done. Streams the file twice, raw lines, so memory does not grow with it
-    beyond a few bytes per trial (a 10^6-trial campaign resumes in bounded memory)."""
-    order = {m: i for i, m in enumerate(cfg.methods)}
-    full = (1 << len(order)) - 1
-    have = np.zeros(cfg.trials, np.uint16)  # bit k: a row of method k seen
-    bad = np.zeros(cfg.trials, bool)
-    keep = bytearray()  # per whole line: 1 if it is the first row of its (trial, method)
+    ``cfg.trials`` that have every method (``retry_failed``: and no failed row), in file order;
+    return a boolean array, trial i done. The file is read in chunks (:func:`_scan`), so memory
+    does not grow with it beyond a few tens of bytes per line (a 10^6-trial campaign resumes in
+    bounded memory)."""
+    done = np.zeros(cfg.trials, bool)
+    keep = np.zeros(0, np.int64)
+    s = None
     if path.exists():
-        for r, _ in _records(path):
-            k = order.get(r["method"], -1) if r is not None else -1
-            if k < 0 or not 0 <= r["trial"] < cfg.trials or have[r["trial"]] >> k & 1:
-                keep.append(0)
-                continue
-            have[r["trial"]] |= 1 << k
-            bad[r["trial"]] |= r["status"] != "ok"
-            keep.append(1)
-    done = have == full
-    if retry_failed:
-        done &= ~bad
+        s = _scan(path, cfg.methods, ("status",))
+        idx = _first_rows(s, s.valid & (s.method >= 0) & (s.trial >= 0) & (s.trial < cfg.trials))
+        t = s.trial[idx]
+        starts, counts = _per_trial(t)
+        ok = counts == len(cfg.methods)
+        if retry_failed:  # no failed row among a trial's (first-seen) rows
+            ok &= np.logical_and.reduceat(s.values["status"][idx], starts) if len(idx) else ok
+        done[t[starts[ok]]] = True
+        keep = np.sort(idx[np.repeat(ok, counts)])  # in file order
     tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as out:
-        csv.writer(out, lineterminator="\n").writerow(CSV_FIELDS)
-        if keep:
-            for (r, line), k in zip(_records(path), keep):
-                if k and done[r["trial"]]:
-                    out.write(line)
+    if s is None:
+        _write_file(tmp, [])
+    else:
+        _copy_lines(path, s.offset[keep], s.length[keep], tmp)
     os.replace(tmp, path)
     return done
 
@@ -118,12 +316,6 @@ def _write_file(path: Path, rows: Iterable[dict]) -> None:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(CSV_FIELDS)
         write_rows(w, rows)
-
-
-def _rewrite(path: Path, rows: list[dict]) -> None:
-    tmp = path.with_suffix(".csv.tmp")
-    _write_file(tmp, rows)
-    os.replace(tmp, path)
 
 
 def load_config(out: Path) -> CampaignConfig | None:
@@ -165,9 +357,18 @@ def open_campaign(cfg: CampaignConfig, out: Path, resume: bool = False, retry_fa
 
 
 
-def finalize(cfg: CampaignConfig, out: Path) -> list[dict]:
-    """Rewrite ``results.csv`` sorted (trial, method) and return its rows."""
-    rows = read_results(Path(out) / RESULTS_FILE, cfg.methods)
-    _rewrite(Path(out) / RESULTS_FILE, rows)
-    return rows
-
+def finalize(cfg: CampaignConfig, out: Path) -> Columns:
+    """Rewrite ``results.csv`` sorted (trial, method), complete trials only (:func:`read_columns`'
+    rules), atomically (a temporary file, then ``os.replace``: a crash leaves the old file or
+    the new one); return its :class:`~.columns.Columns` (offsets into the new file). Each kept
+    line is copied as it was written; bounded memory (no row is held as a dict)."""
+    path = Path(out) / RESULTS_FILE
+    cols = read_columns(path, cfg.methods)
+    tmp = path.with_suffix(".csv.tmp")
+    if path.exists():
+        new_offset = _copy_lines(path, cols.offset, cols.length, tmp)
+    else:
+        _write_file(tmp, [])
+        new_offset = cols.offset
+    os.replace(tmp, path)
+    return dc_replace(cols, offset=new_offset)

@@ -1,5 +1,5 @@
-"""Campaign statistics: per-method statistics (with Wilson intervals) of the typed rows of
-``results.csv`` (:func:`~.results.read_results`), so the summary of a campaign is a function of
+"""Campaign statistics: per-method statistics (with Wilson intervals) of the rows of
+``results.csv`` as columns (:func:`~.results.read_columns`), so the summary of a campaign is a function of
 its file only. ``report.campaign`` prints and plots what these return.
 
 Definitions (per method, over its ``n`` recorded trials, failed ones included):
@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from .columns import as_columns
 
 __all__ = ["Z95", "wilson_interval", "method_stats", "summarize"]
 
@@ -47,16 +49,17 @@ def _pct(values, q: float) -> float | None:
     return float(np.percentile(values, q)) if len(values) else None
 
 
-def method_stats(rows: list[dict]) -> dict:
-    """The statistics of one method's rows (the definitions above)."""
-    n = len(rows)
-    conv = [r for r in rows if r["converged"]]
-    k = len(conv)
-    steps = [r["steps"] for r in conv]
-    pos = [r["final_pos_err_mm"] for r in conv]
-    rot = [r["final_rot_err_deg"] for r in conv]
+def method_stats(rows) -> dict:
+    """The statistics of one method's rows (the definitions above): :class:`~.columns.Columns`
+    or typed row dicts."""
+    c = as_columns(rows)
+    n = len(c)
+    conv = c.truth("converged")
+    k = int(conv.sum())
+    steps, pos, rot = c["steps"][conv], c["final_pos_err_mm"][conv], c["final_rot_err_deg"][conv]
+    mon = c["monitor_steps"][c.present["monitor_steps"]]
     lo, hi = wilson_interval(k, n)
-    rate = (lambda c: c / n) if n else (lambda c: None)
+    rate = (lambda x: int(x) / n) if n else (lambda x: None)
     return {
         "success_rate": rate(k),
         "success_ci95": [lo, hi],
@@ -64,19 +67,20 @@ def method_stats(rows: list[dict]) -> dict:
         "steps_p90": _pct(steps, 90),
         "final_pos_err_mm_median": _pct(pos, 50),
         "final_rot_err_deg_median": _pct(rot, 50),
-        "fov_loss_rate": rate(sum(1 for r in rows if r["features_lost"])),
+        "fov_loss_rate": rate(c.truth("features_lost").sum()),
         # additions to the contract
         "n": n,
         "converged": k,
-        "failed": sum(1 for r in rows if r["status"] != "ok"),
+        "failed": int((~c["status"]).sum()),
         "final_pos_err_mm_p95": _pct(pos, 95),
         "final_rot_err_deg_p95": _pct(rot, 95),
-        "monitor_rate": rate(sum(1 for r in rows if (r["monitor_steps"] or 0) > 0)),
-        "monitor_steps_mean": float(np.mean([r["monitor_steps"] for r in rows if r["monitor_steps"] is not None])) if any(r["monitor_steps"] is not None for r in rows) else None,
+        "monitor_rate": rate((mon > 0).sum()),
+        "monitor_steps_mean": float(np.mean(mon)) if len(mon) else None,
     }
 
 
-def summarize(rows: list[dict], methods) -> dict:
-    """The JSON contract ``{"trials": N, "methods": {name: {...}}}``."""
-    trials = len({r["trial"] for r in rows})
-    return {"trials": trials, "methods": {m: method_stats([r for r in rows if r["method"] == m]) for m in methods}}
+def summarize(rows, methods) -> dict:
+    """The JSON contract ``{"trials": N, "methods": {name: {...}}}`` of :class:`~.columns.Columns`
+    or typed row dicts."""
+    c = as_columns(rows, methods)
+    return {"trials": c.n_trials(), "methods": {m: method_stats(c.of_method(m)) for m in methods}}

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from ..scenario import DesiredCfg
 from .backends import execute
+from .columns import Columns, as_columns
 from .config import CampaignConfig, CampaignError
 from .grid import DomainGrid
 from .results import CONFIG_FILE, finalize, load_config, open_campaign
@@ -84,21 +85,17 @@ def rotation_config(base: CampaignConfig) -> CampaignConfig:
     return replace(base, trials=base.trials * grid.n_cells, grid=grid, scenario=sc).validate()
 
 
-def domain_cells(rows: list[dict], cfg: CampaignConfig) -> list[dict]:
+def domain_cells(rows, cfg: CampaignConfig) -> list[dict]:
     """The success-rate map of a grid campaign: per cell (in ``cfg.grid.cells`` order) its
     levels, its number of trials and each method's statistics (:func:`~.stats.method_stats`)
-    over the cell's rows."""
-    by_cell: dict[tuple, list[dict]] = {c: [] for c in cfg.grid.cells}
-    for r in rows:
-        by_cell[cfg.grid.cell(r["trial"])].append(r)
-    return [
-        {
-            **dict(zip(DomainGrid.AXES, c)),
-            "trials": len({r["trial"] for r in R}),
-            "methods": {m: method_stats([r for r in R if r["method"] == m]) for m in cfg.methods},
-        }
-        for c, R in by_cell.items()
-    ]
+    over the cell's rows. ``rows``: :class:`~.columns.Columns` or typed row dicts."""
+    c = as_columns(rows, cfg.methods)
+    cell = cfg.grid.cell_index(c.trial)
+    out = []
+    for i, levels in enumerate(cfg.grid.cells):
+        R = c.take(cell == i)
+        out.append({**dict(zip(DomainGrid.AXES, levels)), "trials": R.n_trials(), "methods": {m: method_stats(R.of_method(m)) for m in cfg.methods}})
+    return out
 
 
 # -- the plan of a command -----------------------------------------------------------------------
@@ -177,12 +174,12 @@ def run_plan(p: Plan, todos: list[list[int]], on_part: Callable[[Part], None] | 
 @dataclass(frozen=True)
 class Finished:
     """What :func:`finish` returns: ``payload`` (what ``--json`` prints), the ``summaries``,
-    sorted ``rows`` and (rotation study) domain ``cells`` of each part by name; what
-    ``report.campaign.plot_plan`` draws."""
+    sorted ``rows`` (as :class:`~.columns.Columns`) and (rotation study) domain ``cells`` of each
+    part by name; what ``report.campaign.plot_plan`` draws."""
 
     payload: dict
     summaries: dict[str, dict]
-    rows: dict[str, list[dict]]
+    rows: dict[str, Columns]
     cells: dict[str, list[dict]]
 
 
