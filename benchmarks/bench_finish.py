@@ -37,7 +37,7 @@ import numpy as np
 BLOCK = 1000  # trials per shuffled block (a unit of the batched engine)
 
 CHILD = r"""
-import json, resource, sys, time
+import inspect, json, resource, sys, time
 from pathlib import Path
 from sensiservo.sim.campaign import load_config, studies
 from sensiservo.report.campaign import plot_plan
@@ -50,7 +50,11 @@ done = studies.finish(p)
 t1 = time.perf_counter()
 plot_plan(p, done)
 t2 = time.perf_counter()
-write_campaign_report(p, done.summaries)
+# as the command calls it (before the columnar end it took no rows and read the files again)
+if "rows" in inspect.signature(write_campaign_report).parameters:
+    write_campaign_report(p, done.summaries, done.rows)
+else:
+    write_campaign_report(p, done.summaries)
 t3, c3 = time.perf_counter(), time.process_time()
 print(json.dumps({"finish_s": t1 - t0, "plots_s": t2 - t1, "report_s": t3 - t2, "total_s": t3 - t0, "cpu_s": c3 - c0,
                   "rss_after_imports_mb": rss0, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))

@@ -102,7 +102,7 @@ def campaign(
     done = studies.finish(plan)
     payload, summaries = done.payload, done.summaries
     plot_plan(plan, done)
-    write_campaign_report(plan, summaries)
+    write_campaign_report(plan, summaries, done.rows)
     if as_json:
         sys.stdout.write(json.dumps(payload, indent=2) + "\n")
         return

@@ -75,9 +75,11 @@ def _campaign_failures(part, rows, base: Path) -> str:
     return note + pg.table(["trial", "method", "seed", "offset (mm, deg)", "stop reason", "steps", "rerun"], out, left=7)
 
 
-def write_campaign_report(plan, summaries: dict[str, dict]) -> Path:
+def write_campaign_report(plan, summaries: dict[str, dict], rows: dict | None = None) -> Path:
     """``plan.out/report.html`` of a finished campaign or study (``plan``:
-    :func:`sensiservo.sim.campaign.studies.plan`; ``summaries``: what ``studies.finish`` returned)."""
+    :func:`sensiservo.sim.campaign.studies.plan`; ``summaries``, ``rows``: what
+    ``studies.finish`` returned -- the columns of each part's sorted results file, read from it
+    again if not given)."""
 
     base = Path(plan.out)
     c0 = plan.parts[0].cfg
@@ -90,13 +92,13 @@ def write_campaign_report(plan, summaries: dict[str, dict]) -> Path:
         parts.append(pg.section("Success-rate maps" if plan.study == "rotation" else "Success against the study's parameter",
                                 '<div class="grid2">' + "".join(pg.image(pg.rel(p, base), p.stem) for p in maps) + "</div>"))  # fmt: skip
     for part in plan.parts:
-        rows = read_columns(part.out / RESULTS_FILE, part.cfg.methods)
+        cols = rows[part.name] if rows is not None else read_columns(part.out / RESULTS_FILE, part.cfg.methods)
         cdf = part.out / "campaign_steps_cdf.png"
         if plan.study is not None:  # a plain campaign's figures are already there
-            plot_steps_cdf(rows, part.cfg.methods, cdf, title=f"{part.name}: steps to convergence (CDF)")
+            plot_steps_cdf(cols, part.cfg.methods, cdf, title=f"{part.name}: steps to convergence (CDF)")
         figs = [cdf] + [part.out / n for n in ("campaign_errors.png", "campaign_success_vs_offset.png")]
         body = [_stats_table(summaries[part.name]), '<div class="grid2">' + "".join(pg.image(pg.rel(p, base), p.stem) for p in figs if p.exists()) + "</div>"]
-        body.append(pg.section("Failures", _campaign_failures(part, rows, base), level=3))
+        body.append(pg.section("Failures", _campaign_failures(part, cols, base), level=3))
         body.append(f'<p><a href="{pg.esc(pg.rel(part.out / RESULTS_FILE, base))}">{RESULTS_FILE}</a> · <a href="{pg.esc(pg.rel(part.out / "summary.json", base))}">summary.json</a></p>')
         parts.append(pg.section(part.name if plan.study else "Results", *body))
     return pg.write_page(base / "report.html", title, parts)

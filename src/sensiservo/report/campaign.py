@@ -68,9 +68,12 @@ def plot_steps_cdf(rows, methods, path: Path, title: str = "Steps to convergence
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for m in methods:
         R = c.of_method(m)
-        steps = np.sort(R["steps"][R.truth("converged")])
-        if len(R) and len(steps):
-            ax.step(np.concatenate([[0], steps]), np.arange(len(steps) + 1) / len(R), where="post", color=_color(m), label=f"{m} ({len(steps)}/{len(R)})")
+        # steps are integers: the curve's corners are its distinct values (a few hundred points
+        # for any number of trials: the same steps as one point per run)
+        steps, count = np.unique(R["steps"][R.truth("converged")], return_counts=True)
+        k = int(count.sum())
+        if len(R) and k:
+            ax.step(np.concatenate([[0], steps]), np.concatenate([[0], np.cumsum(count)]) / len(R), where="post", color=_color(m), label=f"{m} ({k}/{len(R)})")
     ax.set_xlabel("steps to converge (active step included)")
     ax.set_ylabel("fraction of trials converged")
     ax.set_ylim(0, 1.02)

@@ -25,7 +25,7 @@ __all__ = ["CONFIG_FILE", "RESULTS_FILE", "read_results", "read_columns", "write
 CONFIG_FILE, RESULTS_FILE = "campaign.json", "results.csv"
 
 
-CHUNK_CHARS = 1 << 22  # characters read at a time (about 9,000 rows): the reading's extra memory
+CHUNK_CHARS = 1 << 20  # characters read at a time (about 2,300 rows): the reading's extra memory
 
 
 def _header(f, path: Path) -> int:
