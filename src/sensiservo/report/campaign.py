@@ -87,14 +87,15 @@ def plot_campaign(rows, methods, out: Path, prefix: str = "campaign_") -> list[P
     """``campaign_steps_cdf.png``, ``campaign_errors.png``, ``campaign_success_vs_offset.png`` in
     ``out``. ``rows``: ``sim.campaign.columns.Columns`` or typed row dicts."""
     plt, out, c = _plt(), Path(out), as_columns(rows, methods)
-    by = {m: c.of_method(m) for m in methods}
+    is_m = {m: c.method == (c.methods.index(m) if m in c.methods else -1) for m in methods}  # (masks, not copies: 10^6 rows)
+    conv = c.truth("converged")
     paths = []
 
     paths.append(plot_steps_cdf(c, methods, out / f"{prefix}steps_cdf.png"))
 
     fig, axs = plt.subplots(1, 2, figsize=(10, 4))
     for ax, key, label in ((axs[0], "final_pos_err_mm", "final position error (mm)"), (axs[1], "final_rot_err_deg", "final orientation error (deg)")):
-        vals = {m: R[key][R.truth("converged")] for m, R in by.items()}
+        vals = {m: c[key][conv & sel] for m, sel in is_m.items()}
         allv = np.concatenate([v for v in vals.values() if len(v)] or [np.zeros(1)])
         bins = np.linspace(0, max(float(np.percentile(allv, 99)), 1e-9), 30)
         for m, v in vals.items():
@@ -110,17 +111,18 @@ def plot_campaign(rows, methods, out: Path, prefix: str = "campaign_") -> list[P
     for ax, key, label in ((axs[0], "offset_pos_mm", "initial offset, translation (mm)"), (axs[1], "offset_rot_deg", "initial offset, rotation angle (deg)")):
         x_all = c[key][c.present[key] & np.isfinite(c[key])]
         edges = np.unique(np.percentile(x_all, np.linspace(0, 100, nb + 1))) if len(x_all) else np.array([0.0, 1.0])
-        for j, (m, R) in enumerate(by.items()):
-            x, ok = R[key], R.truth("converged")
+        for j, (m, mine) in enumerate(is_m.items()):
+            x, ok = c[key][mine], conv[mine]
+            known = c.present[key][mine]
             xs, ys, lo, hi = [], [], [], []
             for a, b in zip(edges[:-1], edges[1:]):
-                sel = R.present[key] & (a <= x) & (x <= b)
+                sel = known & (a <= x) & (x <= b)
                 n = int(sel.sum())
                 if not n:
                     continue
                 k = int((sel & ok).sum())
                 w = wilson_interval(k, n)
-                xs.append(0.5 * (a + b) + (j - (len(by) - 1) / 2) * 0.015 * (edges[-1] - edges[0]))
+                xs.append(0.5 * (a + b) + (j - (len(is_m) - 1) / 2) * 0.015 * (edges[-1] - edges[0]))
                 ys.append(k / n)
                 lo.append(max(0.0, k / n - w[0]))  # (rounding can make these -1e-17)
                 hi.append(max(0.0, w[1] - k / n))
