@@ -4,7 +4,9 @@
 sorted), the statistics from their definitions (the Wilson score interval from its formula,
 percentiles by numpy on the parsed values) -- on a real campaign's rows in a file made hard to
 read: shuffled, duplicated, a field that does not parse, a missing field, an unknown method, a
-quoted non-ASCII error, a lone carriage return, a torn last line."""
+quoted non-ASCII error, a lone carriage return, numbers written otherwise than ``repr`` writes
+them, a torn last line. (The sorted file copies each kept line as it was written: for the lines
+a campaign writes, the bytes the typed rows would be written as.)"""
 
 import csv
 import json
@@ -158,6 +160,8 @@ def hard_file(lines: list[str], seed: int = 0) -> str:
         _with(by[(1, "proposed")], trial="50"), _with(by[(1, "2.5d")], trial="50"), _with(by[(1, "ibvs")], trial="50", he_x_mm="1.5x"),
         # trial 51: one row without its last field
         _with(by[(1, "proposed")], trial="51"), _with(by[(1, "2.5d")], trial="51"), _with(by[(1, "ibvs")], trial="51")[: -1].rsplit(",", 1)[0] + "\n",
+        # trial 53: numbers float() and int() read that repr and str do not write: rows (kept as written)
+        _with(by[(1, "proposed")], trial="53", he_y_mm="1_0"), _with(by[(1, "2.5d")], trial="53", seed=" +7"), _with(by[(1, "ibvs")], trial="53", he_z_mm="1E3"),
         # trial 52: a lone carriage return before a row (a text-mode reading ends a line there)
         _with(by[(1, "proposed")], trial="52"), _with(by[(1, "2.5d")], trial="52"), "junk,\r" + _with(by[(1, "ibvs")], trial="52"),
     ]  # fmt: skip
@@ -185,7 +189,7 @@ def test_finish_equals_the_reference_on_a_hard_file(tmp_path, campaign_lines, mo
     ref = ref_sorted(path, CFG.methods)
     ref_rows = [r for r, _ in ref]
     trials = sorted({r["trial"] for r in ref_rows})
-    assert trials == [*range(12), 52, 60]  # 50, 51 incomplete, 70 torn; 52's row after the "\r" is whole
+    assert trials == [*range(12), 52, 53, 60]  # 50, 51 incomplete, 70 torn; 52's row after the "\r" is whole
     assert next(r for r in ref_rows if (r["trial"], r["method"]) == (4, "ibvs"))["steps"] == 777
     assert next(r for r in ref_rows if (r["trial"], r["method"]) == (2, "proposed"))["steps"] != 999
 

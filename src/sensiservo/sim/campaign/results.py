@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..._jit import JIT, jit
 from .columns import STAT_FIELDS, Columns, column_dtype
 from .config import CampaignConfig, CampaignError
 from .rows import _TYPES, CSV_FIELDS, format_value
@@ -37,12 +38,12 @@ def _header(f, path: Path) -> int:
     return len(line.encode(f.encoding))
 
 
-def _chunks(f) -> Iterator[tuple[list[str | None], np.ndarray, bool]]:
+def _chunks(f) -> Iterator[tuple[list[str | None], np.ndarray, str | None]]:
     """The rest of an open results file (text mode, ``newline=""``) in chunks of lines:
     ``(lines, bytes, plain)`` -- each line without its newline, or None for a piece of the file
     that a text-mode iteration reads as a line but that does not end in a newline (a lone
-    ``"\r"`` ends one); each piece's length in bytes; ``plain``: no quote or ``"\r"`` in the
-    chunk. A last line without its newline (the tail of a write a SIGKILL cut short) is not a
+    ``"\r"`` ends one); each piece's length in bytes; ``plain``: the chunk's text if it has no
+    quote and no ``"\r"``, else None. A last line without its newline (the tail of a write a SIGKILL cut short) is not a
     row, even if its fields happen to parse (a number cut in the last column still does), and
     is not returned."""
     carry = ""
@@ -55,25 +56,25 @@ def _chunks(f) -> Iterator[tuple[list[str | None], np.ndarray, bool]]:
         if "\r" in text:  # (never written: rows.error_text removes it) what iteration would do
             pieces = list(io.StringIO(text, newline=""))
             lines = [p[:-1] if p.endswith("\n") else None for p in pieces]
-            yield lines, np.array([len(p.encode(f.encoding)) for p in pieces], np.int64), False
+            yield lines, np.array([len(p.encode(f.encoding)) for p in pieces], np.int64), None
             continue
         lines = text[:-1].split("\n")
         if text.isascii():
             nbytes = np.fromiter(map(len, lines), np.int64, len(lines)) + 1
         else:
             nbytes = np.fromiter((len(line.encode(f.encoding)) for line in lines), np.int64, len(lines)) + 1
-        yield lines, nbytes, '"' not in text
+        yield lines, nbytes, (text if '"' not in text else None)
 
 
 _NF = len(CSV_FIELDS)
 
 
-def _split(lines: list[str | None], plain: bool) -> tuple[np.ndarray, list[str]]:
+def _split(lines: list[str | None], plain: str | None) -> tuple[np.ndarray, list[str]]:
     """``(shaped, flat)``: which lines have every field, and their fields one after the other
     (field ``j`` of the ``k``-th shaped line at ``k * _NF + j``). Each line is parsed on its own
     (no field holds a newline: rows.error_text removes them), so an unclosed quote cannot
     swallow the next rows."""
-    if plain:  # no quoting: a line's fields are its comma-separated parts
+    if plain is not None:  # no quoting: a line's fields are its comma-separated parts
         counts = np.fromiter(map(str.count, lines, itertools.repeat(",")), np.int64, len(lines))
         shaped = counts == _NF - 1
         good = lines if shaped.all() else itertools.compress(lines, shaped)
@@ -93,6 +94,70 @@ def _split(lines: list[str | None], plain: bool) -> tuple[np.ndarray, list[str]]
             shaped[i] = True
             flat += fields
     return shaped, flat
+
+
+_KIND = np.array([0 if _TYPES[k] in (str, bool) else 1 if _TYPES[k] is int else 2 for k in CSV_FIELDS], np.int8)
+
+
+@jit
+def _plain_number(buf, p, e, is_float):
+    """``buf[p:e]`` is empty or a number as ``repr``/``str`` write them (``-?D+``; a float also
+    ``-?D+[.D+][e[+-]D+]``, ``inf``, ``-inf``, ``nan``): a subset of what ``int()``/``float()`` accept."""
+    if p == e:
+        return True
+    i = p + 1 if buf[p] == 45 else p  # "-"
+    if is_float and e - i == 3:
+        if buf[i] == 105 and buf[i + 1] == 110 and buf[i + 2] == 102:  # "inf"
+            return True
+        if i == p and buf[i] == 110 and buf[i + 1] == 97 and buf[i + 2] == 110:  # "nan"
+            return True
+    d = i
+    while i < e and 48 <= buf[i] <= 57:
+        i += 1
+    if i == d:
+        return False
+    if not is_float:
+        return i == e
+    if i < e and buf[i] == 46:  # "."
+        i += 1
+        d = i
+        while i < e and 48 <= buf[i] <= 57:
+            i += 1
+        if i == d:
+            return False
+    if i < e and buf[i] == 101:  # "e"
+        i += 1
+        if i < e and (buf[i] == 43 or buf[i] == 45):
+            i += 1
+        d = i
+        while i < e and 48 <= buf[i] <= 57:
+            i += 1
+        if i == d:
+            return False
+    return i == e
+
+
+@jit
+def _plain_lines(buf, kind, out):
+    """Per line of ``buf`` (the bytes of a chunk without quotes, each line ending in ``"\n"``):
+    True if it has ``len(kind)`` comma-separated fields and each number field (``kind`` 1: int,
+    2: float) is :func:`_plain_number` -- a line that ``parse_row`` types, for sure. False: not
+    known (the exact test decides)."""
+    nf = len(kind)
+    line, f, p, ok = 0, 0, 0, True
+    for i in range(len(buf)):
+        c = buf[i]
+        if c != 44 and c != 10:
+            continue
+        if f < nf and kind[f] > 0 and ok:
+            ok = _plain_number(buf, p, i, kind[f] == 2)
+        p = i + 1
+        if c == 44:
+            f += 1
+        else:
+            out[line] = ok and f == nf - 1
+            line += 1
+            f, ok = 0, True
 
 
 def _typed(kind: type, col: list[str], keep: bool):
@@ -158,6 +223,12 @@ def _scan(path: Path, methods: Iterable[str] | None, fields: Iterable[str]) -> _
             shaped, flat = _split(lines, plain)
             at = pos + np.flatnonzero(shaped)
             bad = np.zeros(len(at), bool)
+            # the columns only checked (not kept): only where the compiled test cannot tell
+            unsure = None
+            if JIT and plain is not None:
+                known = np.zeros(k, bool)
+                _plain_lines(np.frombuffer(plain.encode(f.encoding), np.uint8), _KIND, known)
+                unsure = np.flatnonzero(~known[shaped])
             for j, name in enumerate(CSV_FIELDS):
                 col, kind = flat[j::_NF], _TYPES[name]
                 if name == "method":
@@ -170,6 +241,13 @@ def _scan(path: Path, methods: Iterable[str] | None, fields: Iterable[str]) -> _
                 elif kind is str:
                     if name in s.values:
                         s.values[name][at] = col
+                elif kind is bool and name not in s.values:
+                    continue  # (never bad)
+                elif name not in s.values and name != "trial" and unsure is not None:
+                    if len(unsure):
+                        _, _, b = _typed(kind, [col[i] for i in unsure], False)
+                        if b is not None:
+                            bad[unsure] |= b
                 else:
                     vals, present, b = _typed(kind, col, name in s.values or name == "trial")
                     if b is not None:
