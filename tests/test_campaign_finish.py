@@ -262,3 +262,22 @@ def test_noise_study_levels_equal_the_reference(tmp_path):
         rows = [r for r, _ in ref_sorted(out / "noise" / lv["label"] / cp.RESULTS_FILE, ("proposed",))]
         close(lv["summary"], ref_summary(rows, ("proposed",)))
     shutil.rmtree(out)
+
+
+def test_the_compiled_check_accepts_only_what_float_and_int_read():
+    """``results._plain_number`` (the fast check of the number columns not kept) may leave a
+    field to ``float()``/``int()``, never accept one they refuse; it accepts what repr writes."""
+    check = lambda text, is_float: results._plain_number(np.frombuffer((text + ",").encode(), np.uint8), 0, len(text.encode()), is_float)  # noqa: E731
+    rng = np.random.default_rng(4)
+    floats = [repr(float(v)) for v in np.concatenate([rng.normal(0, 1e3, 300), 10.0 ** rng.uniform(-320, 308, 300), [0.0, -0.0, np.inf, -np.inf, np.nan]])]
+    ints = [str(int(v)) for v in rng.integers(-(2**63), 2**63 - 1, 100, dtype=np.int64)]
+    assert all(check(t, True) for t in floats) and all(check(t, False) for t in ints)
+    odd = ["1.", ".5", "1e", "1e+", "e5", "-", "1.5x", "1_0", " 1", "+1", "1E3", "in", "infx", "nana", "-nan", "--1", "1..5", "1e5.5", "١"]
+    for text in floats + ints + odd:
+        for is_float, kind in ((True, float), (False, int)):
+            try:
+                kind(text)
+                parses = True
+            except ValueError:
+                parses = False
+            assert parses or not check(text, is_float), (text, is_float)

@@ -100,6 +100,15 @@ _KIND = np.array([0 if _TYPES[k] in (str, bool) else 1 if _TYPES[k] is int else 
 
 
 @jit
+def _digits(buf, i, e):
+    """The end of the run of ASCII digits at ``buf[i:e]``; -1 if there is none."""
+    d = i
+    while i < e and 48 <= buf[i] <= 57:
+        i += 1
+    return i if i > d else -1
+
+
+@jit
 def _plain_number(buf, p, e, is_float):
     """``buf[p:e]`` is empty or a number as ``repr``/``str`` write them (``-?D+``; a float also
     ``-?D+[.D+][e[+-]D+]``, ``inf``, ``-inf``, ``nan``): a subset of what ``int()``/``float()`` accept."""
@@ -111,29 +120,18 @@ def _plain_number(buf, p, e, is_float):
             return True
         if i == p and buf[i] == 110 and buf[i + 1] == 97 and buf[i + 2] == 110:  # "nan"
             return True
-    d = i
-    while i < e and 48 <= buf[i] <= 57:
-        i += 1
-    if i == d:
-        return False
-    if not is_float:
+    i = _digits(buf, i, e)
+    if i < 0 or not is_float:
         return i == e
     if i < e and buf[i] == 46:  # "."
-        i += 1
-        d = i
-        while i < e and 48 <= buf[i] <= 57:
-            i += 1
-        if i == d:
+        i = _digits(buf, i + 1, e)
+        if i < 0:
             return False
     if i < e and buf[i] == 101:  # "e"
         i += 1
         if i < e and (buf[i] == 43 or buf[i] == 45):
             i += 1
-        d = i
-        while i < e and 48 <= buf[i] <= 57:
-            i += 1
-        if i == d:
-            return False
+        i = _digits(buf, i, e)
     return i == e
 
 
