@@ -1,6 +1,6 @@
 """The rows of a results file as typed columns (numpy arrays): what the summary, the domain map,
-the figures and the report read, in memory that is a few tens of bytes per row whatever the
-campaign's size (a 10^6-trial campaign of three methods: about 200 MB), not a dict per row.
+the figures and the report read, in about 90 bytes a row (86 MB for 10^6 rows), not a dict per
+row (about 4 KB).
 
 :class:`Columns` holds ``trial`` and ``method`` (a code into ``methods``) of every row and the
 columns :data:`STAT_FIELDS` (those the statistics and figures use), each as values and a

@@ -1,6 +1,11 @@
 """The results folder: ``campaign.json`` (the configuration) and ``results.csv`` (one row per
 trial x method, :data:`~.rows.CSV_FIELDS`), appended as trials finish, resumed after an
-interruption, rewritten sorted when the campaign completes."""
+interruption, rewritten sorted when the campaign completes.
+
+The file is read in chunks into arrays (:func:`_scan`), never a dict per row: what a resume
+keeps (:func:`open_campaign`), the sorted file (:func:`finalize`) and the columns the summary
+reads (:func:`read_columns`) follow one set of rules, so a 10^6-trial campaign resumes and
+finishes in bounded memory (docs/campaigns.md, "The end of a campaign, in columns")."""
 
 from __future__ import annotations
 
@@ -43,9 +48,9 @@ def _chunks(f) -> Iterator[tuple[list[str | None], np.ndarray, str | None]]:
     ``(lines, bytes, plain)`` -- each line without its newline, or None for a piece of the file
     that a text-mode iteration reads as a line but that does not end in a newline (a lone
     ``"\r"`` ends one); each piece's length in bytes; ``plain``: the chunk's text if it has no
-    quote and no ``"\r"``, else None. A last line without its newline (the tail of a write a SIGKILL cut short) is not a
-    row, even if its fields happen to parse (a number cut in the last column still does), and
-    is not returned."""
+    quote and no ``"\r"``, else None. A last line without its newline (the tail of a write a
+    SIGKILL cut short) is not a row, even if its fields happen to parse (a number cut in the last
+    column still does), and is not returned."""
     carry = ""
     while block := f.read(CHUNK_CHARS):
         text = carry + block
