@@ -15,8 +15,9 @@ back line by line (bounded memory) and checked: every line whole, every trial in
 
 Printed (and written to ``DIR/bench_million.json`` with the samples): wall time of each phase,
 trials/min of the run phase (the rows recorded while the file grew, over that time), the peak
-RSS of the client during the run phase and overall (the overall peak includes the summary of
-the whole file, which reads every row), the workers' peak RSS, and the check.
+RSS of the client during the run phase and overall (the overall peak includes the end of the
+campaign: the whole file read as columns, sorted, summarised, drawn), the workers' peak RSS,
+and the check.
 """
 
 from __future__ import annotations
