@@ -43,13 +43,14 @@ def _side_profiles(truth, rng, n=600, jitter_px=3.0):
 @pytest.mark.parametrize("local_px", [None, 3.0])
 @pytest.mark.parametrize("noise", [0.0, 4.0])
 @pytest.mark.parametrize("model", ["rising", "either"])
-def test_profile_analysis_equals_the_numpy_reference(W, local_px, noise, model):
+@pytest.mark.parametrize("thin_gap", [False, True])
+def test_profile_analysis_equals_the_numpy_reference(W, local_px, noise, model, thin_gap):
     img, truth, rng = _frame(3, noise_gray=noise)
     uv, nv = _side_profiles(truth, rng)
     uv[:5] = [[-3.0, 10.0], [5.0, 5.0], [CAM.width - 2.0, 400.0], [800.0, CAM.height + 4.0], [1.0, 1.0]]  # off the image
     gray_f = img.astype(np.float32)
-    e, con, valid, (lo, hi), sgn = R._edge_offsets(gray_f, uv, nv, W, 4.0, 20.0, local_px, model)
-    e0, con0, valid0, (lo0, hi0), sgn0 = R._edge_offsets_reference(gray_f, uv, nv, W, 4.0, 20.0, local_px, model)
+    e, con, valid, (lo, hi), sgn = R._edge_offsets(gray_f, uv, nv, W, 4.0, 20.0, local_px, model, thin_gap)
+    e0, con0, valid0, (lo0, hi0), sgn0 = R._edge_offsets_reference(gray_f, uv, nv, W, 4.0, 20.0, local_px, model, thin_gap)
     assert np.array_equal(valid, valid0) and np.array_equal(sgn, sgn0)
     assert 0.3 < valid.mean() < 1.0  # both kinds of profile occur
     # float32 sums in another order: ~1e-6 px, ~1e-5 grey levels

@@ -44,7 +44,7 @@ def profile_maps(uv, nv, t, X, Y, inside, w, h):  # pragma: no cover - compiled
 
 
 @_jit
-def profile_edges(prof, inside, tm, dt, R, min_contrast, local_px, e_out, con_out, valid_out, lo_out, hi_out):  # pragma: no cover - compiled
+def profile_edges(prof, inside, tm, dt, R, min_contrast, local_px, thin_gap, e_out, con_out, valid_out, lo_out, hi_out):  # pragma: no cover - compiled
     """Sub-pixel edge on every normal profile: row ``i`` of ``prof`` holds float32 grey levels
     sampled every ``dt`` px along the normal (``tm``: the positions of the mid points, where
     the derivative is taken); ``inside``: it lies wholly in the image.
@@ -53,8 +53,12 @@ def profile_edges(prof, inside, tm, dt, R, min_contrast, local_px, e_out, con_ou
     peak within ``R`` px of the current estimate (4 times); the mean grey levels beyond ``R``
     px on either side (``lo_out`` inside, ``hi_out`` outside, 0 when none); the contrast
     (``hi - lo``, or with ``local_px > 0`` the brightest level 0.5..local_px px outside minus
-    the mean 0.5..local_px px inside; 0 when undefined); ``valid_out``: ``inside``, both
-    sides sampled, contrast >= ``min_contrast`` and a rising edge.
+    the mean 0.5..local_px px inside; 0 when undefined; with ``thin_gap`` and ``local_px > 0``
+    at least the rise over the peak's lobe, the run of samples round the peak above 10 % of
+    it, where a falling step of that size follows the lobe within ``local_px``: a thin light
+    gap, blurred, cut short by something darker beyond; ``RefineParams.thin_gap_contrast``);
+    ``valid_out``: ``inside``, both sides sampled, contrast >= ``min_contrast`` and a rising
+    edge.
     The arithmetic of ``refine._analyse_profiles`` (float32 derivative and centroid) up to the
     order of the sums, which run in float64 here."""
     n, m = prof.shape
@@ -132,6 +136,21 @@ def profile_edges(prof, inside, tm, dt, R, min_contrast, local_px, e_out, con_ou
             con = hi_lvl - s_in / n_in if (n_in > 0 and hi_lvl > -np.inf) else np.nan
         else:
             con = mean_hi - mean_lo
+        if thin_gap and local_px > 0:
+            l0 = k
+            while l0 > 0 and d[l0 - 1] > thr:
+                l0 -= 1
+            l1 = k + 1
+            while l1 < md and d[l1] > thr:
+                l1 += 1
+            gap = False
+            for j in range(l1, min(l1 + int(local_px / dt) + 1, md)):
+                if d[j] < -thr:
+                    gap = True
+                    break
+            rise = np.float64(row[l1]) - np.float64(row[l0])
+            if gap and not (con >= rise):  # (also where ``con`` is undefined)
+                con = rise
         e_out[i] = ef
         valid_out[i] = inside[i] and n_lo > 0 and n_hi > 0 and con >= min_contrast and dmax > 0
         con_out[i] = 0.0 if np.isnan(con) else con

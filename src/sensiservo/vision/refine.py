@@ -48,6 +48,7 @@ __all__ = [
 # the finder's defaults with: ``RefineParams(**PLAIN_EDGES)``
 PLAIN_EDGES = {
     "local_contrast_px": None,
+    "thin_gap_contrast": False,
     "edge_model": "rising",
     "max_strip_share": None,
     "max_rms_px": 1.0,
@@ -124,6 +125,15 @@ class RefineParams:
     # The finder's 3 px: a side of a real target is often bordered by a thin light margin and
     # then dark clutter.
     local_contrast_px: float | None = 3.0
+    # With ``local_contrast_px``: whether a step followed within ``local_contrast_px`` by a step
+    # the other way (a thin light gap between the target and darker clutter, 2-3 px: blurred,
+    # the gap never reaches its own light level, so its brightest level is short of the
+    # card's) has at least its own rise (over the derivative's lobe round the peak, above the
+    # centroid's 10 % threshold) as its contrast, not only the local one, which then falls
+    # below ``min_contrast_gray`` on a pale or blurred target (2026-12-21, chosen on the
+    # development split: light-margin set 146 -> 150 of 166 within 2 px, synthetic clutter
+    # 85 -> 88, hard 67 -> 84 found, no more wrong; mire-2 frames 1-250 215 -> 216 found)
+    thin_gap_contrast: bool = True
     # Which step on a profile is the edge. "rising": the strongest dark-to-bright step (the
     # target dark inside, bright outside). "either": that, or where a profile has none, its
     # strongest bright-to-dark step, so that a side whose outside changes along it (a box's
@@ -146,6 +156,8 @@ class RefineParams:
             raise ValueError("RefineParams.min_seen_support must be None or lie in (0, min_support]")
         if self.local_contrast_px is not None and self.local_contrast_px < 1:
             raise ValueError("RefineParams.local_contrast_px must be None or >= 1")
+        if self.thin_gap_contrast and self.local_contrast_px is None:
+            raise ValueError("RefineParams.thin_gap_contrast needs local_contrast_px (the gap's width is judged within it)")
         if self.sample_step_px <= 0 or self.refine_iterations < 1:
             raise ValueError("RefineParams: sample_step_px must be > 0 and refine_iterations >= 1")
 
@@ -233,7 +245,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             s = (m + step * (np.arange(ns) + 0.5)) / L
             s = s[s < 1 - m / L]
             uv, nv = _side_profiles(camera, a, b, normals[j], 1.0 / f, s)
-            e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.profile_contrast_share * p.min_contrast_gray, p.local_contrast_px, p.edge_model)
+            e, con, valid, lvl, sgn = _edge_offsets(gray_f, uv, nv, W, R, p.profile_contrast_share * p.min_contrast_gray, p.local_contrast_px, p.edge_model, p.thin_gap_contrast)
             good, epts = _edge_points(camera, uv, nv, e, valid, W - R)
             least_points = max(p.min_edge_points, p.min_edge_point_share * len(s))
             if len(epts) < least_points:
@@ -435,7 +447,7 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
             continue
         mid = 0.5 * (lo + hi)
         pts = a + s * (b - a)
-        e, _, valid, (lv_lo, lv_hi), _ = _edge_offsets(gray_f, pts + mid * nin, -np.tile(nin, (n, 1)), 0.5 * (hi - lo), R, p.min_contrast_gray, p.local_contrast_px)
+        e, _, valid, (lv_lo, lv_hi), _ = _edge_offsets(gray_f, pts + mid * nin, -np.tile(nin, (n, 1)), 0.5 * (hi - lo), R, p.min_contrast_gray, p.local_contrast_px, "rising", p.thin_gap_contrast)
         ok = valid & (np.abs(e) <= 0.5 * (hi - lo) - R)
         # a strip stays bright from its inner edge out to the side (a quarter, half and three
         # quarters of the way there, the level is nearer the bright one); a light mark (a dot,
@@ -563,14 +575,14 @@ def _profiles(gray_f, uv, nv, W):
     return prof, tm, dt, inside
 
 
-def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None, model="rising"):
+def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None, model="rising", thin_gap=False):
     """Sub-pixel edge position along each normal profile (px from ``uv``, positive outward),
-    the profile's contrast (``RefineParams.local_contrast_px``), whether it shows the edge, the
+    the profile's contrast (``RefineParams.local_contrast_px``, ``thin_gap_contrast``), whether it shows the edge, the
     mean grey levels inside / outside, and the sign of the step taken (+1 rising outward, -1
     falling; ``RefineParams.edge_model``): the profiles sampled by ``cv2.remap``, analysed by
     ``kernels.profile_edges`` when numba is there, else by :func:`_analyse_profiles`."""
     if not kernels.JIT:
-        return _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px, model)
+        return _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px, model, thin_gap)
     t, tm = _profile_grid(float(W))
     n, m = len(uv), len(t)
     X, Y = np.empty((n, m), np.float32), np.empty((n, m), np.float32)
@@ -578,14 +590,14 @@ def _edge_offsets(gray_f, uv, nv, W, R, min_contrast, local_px=None, model="risi
     h, w = gray_f.shape
     kernels.profile_maps(uv.astype(np.float32), nv.astype(np.float32), t, X, Y, inside, w, h)
     prof = cv2.remap(gray_f, X, Y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return _steps(_rising_steps, prof, tm, inside, R, min_contrast, local_px, model)
+    return _steps(_rising_steps, prof, tm, inside, R, min_contrast, local_px, model, thin_gap)
 
 
-def _steps(analyse, prof, tm, inside, R, min_contrast, local_px, model):
+def _steps(analyse, prof, tm, inside, R, min_contrast, local_px, model, thin_gap=False):
     """The edge of each profile by ``model`` (``RefineParams.edge_model``), with ``analyse``
     (:func:`_rising_steps` or its reference :func:`_analyse_profiles`) finding the strongest
     dark-to-bright step: ``e, con, valid, (lo, hi), sign``."""
-    e, con, valid, (lo, hi) = analyse(prof, tm, inside, R, min_contrast, local_px)
+    e, con, valid, (lo, hi) = analyse(prof, tm, inside, R, min_contrast, local_px, thin_gap)
     sgn = np.ones(len(prof), np.float32)
     if model == "either":
         # where no dark-to-bright step shows, the strongest bright-to-dark one is the edge
@@ -593,7 +605,7 @@ def _steps(analyse, prof, tm, inside, R, min_contrast, local_px, model):
         # far side (falling, further out) is never taken where the target's own step shows
         rest = np.flatnonzero(~valid & inside)  # only these need the second look
         if len(rest):
-            e2, con2, valid2, (lo2, hi2) = analyse(np.ascontiguousarray(-prof[rest]), tm, inside[rest], R, min_contrast, local_px)
+            e2, con2, valid2, (lo2, hi2) = analyse(np.ascontiguousarray(-prof[rest]), tm, inside[rest], R, min_contrast, local_px, thin_gap)
             use = rest[valid2]
             e[use], con[use], valid[use] = e2[valid2], con2[valid2], True
             lo[use], hi[use] = -lo2[valid2], -hi2[valid2]
@@ -601,15 +613,15 @@ def _steps(analyse, prof, tm, inside, R, min_contrast, local_px, model):
     return e, con, valid, (lo, hi), sgn
 
 
-def _rising_steps(prof, tm, inside, R, min_contrast, local_px):
+def _rising_steps(prof, tm, inside, R, min_contrast, local_px, thin_gap=False):
     """The strongest dark-to-bright step of each profile (``kernels.profile_edges``, or its
     reference :func:`_analyse_profiles`)."""
     if not kernels.JIT:
-        return _reference_steps(prof, tm, inside, R, min_contrast, local_px)
+        return _reference_steps(prof, tm, inside, R, min_contrast, local_px, thin_gap)
     n = len(prof)
     e, con, lo, hi = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     valid = np.empty(n, dtype=np.bool_)
-    kernels.profile_edges(prof, inside, tm, _DT, float(R), float(min_contrast), -1.0 if local_px is None else float(local_px), e, con, valid, lo, hi)
+    kernels.profile_edges(prof, inside, tm, _DT, float(R), float(min_contrast), -1.0 if local_px is None else float(local_px), bool(thin_gap), e, con, valid, lo, hi)
     return e, con, valid, (lo, hi)
 
 
@@ -626,22 +638,23 @@ def _profile_grid(W: float) -> tuple[np.ndarray, np.ndarray]:
     return t, tm
 
 
-def _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px=None, model="rising"):
+def _edge_offsets_reference(gray_f, uv, nv, W, R, min_contrast, local_px=None, model="rising", thin_gap=False):
     """:func:`_edge_offsets` in NumPy and OpenCV only (the reference of the kernels)."""
     if gray_f.dtype != np.float32:
         gray_f = gray_f.astype(np.float32)
     prof, tm, _, inside = _profiles(gray_f, uv, nv, W)
-    return _steps(_reference_steps, prof, tm, inside, R, min_contrast, local_px, model)
+    return _steps(_reference_steps, prof, tm, inside, R, min_contrast, local_px, model, thin_gap)
 
 
-def _reference_steps(prof, tm, inside, R, min_contrast, local_px):
-    return _analyse_profiles(prof, tm, _DT, inside, R, min_contrast, local_px)
+def _reference_steps(prof, tm, inside, R, min_contrast, local_px, thin_gap=False):
+    return _analyse_profiles(prof, tm, _DT, inside, R, min_contrast, local_px, thin_gap)
 
 
-def _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px):
+def _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px, thin_gap=False):
     """The strongest dark-to-bright step of each profile (at least ``R`` from its ends): its sub-pixel position (centroid of
-    the derivative within +/- ``R`` of its peak), contrast, whether it is an edge (and the
-    profile wholly in the image), and the mean levels before / after it."""
+    the derivative within +/- ``R`` of its peak), contrast (with ``thin_gap``, at least its rise
+    where a thin light gap follows it: ``RefineParams.thin_gap_contrast``), whether it is an
+    edge (and the profile wholly in the image), and the mean levels before / after it."""
     d = np.diff(prof, axis=1) / np.float32(dt)  # derivative at the mid points
     # the peak where its window fits in the profile (``kernels.profile_edges``)
     R32 = np.float32(R)
@@ -670,8 +683,27 @@ def _analyse_profiles(prof, tm, dt, inside, R, min_contrast, local_px):
         hi_lvl = np.where(near_out.any(axis=1), np.max(np.where(near_out, pm, -np.inf), axis=1), np.nan)
         lo_lvl = np.where(n_in > 0, (pm * near_in).sum(axis=1) / np.maximum(n_in, 1), np.nan)
         con = hi_lvl - lo_lvl
+        if thin_gap:
+            con = _gap_contrast(prof, d, k, dmax, int(local_px / dt), con)
     valid = inside & (n_lo > 0) & (n_hi > 0) & (con >= min_contrast) & (dmax > 0)
     return e, np.nan_to_num(con), valid, (np.nan_to_num(mean_lo), np.nan_to_num(mean_hi))
+
+
+def _gap_contrast(prof, d, k, dmax, n_local: int, con):
+    """``con``, or where a falling step (below -10 % of the peak ``dmax``) follows the lobe of
+    each profile's peak ``k`` (the run of ``d`` above 10 % of it) within ``n_local`` samples,
+    at least the rise over that lobe (``RefineParams.thin_gap_contrast``; NaN ``con`` too)."""
+    n, md = d.shape
+    thr = (np.float32(0.1) * dmax)[:, None]
+    idx = np.arange(md)[None, :]
+    below = ~(d > thr)
+    kk = k[:, None]
+    l0 = np.max(np.where(below & (idx < kk), idx, -1), axis=1) + 1
+    l1 = np.min(np.where(below & (idx > kk), idx, md), axis=1)
+    gap = np.any((d < -thr) & (idx >= l1[:, None]) & (idx < (l1 + n_local + 1)[:, None]), axis=1)
+    rows = np.arange(n)
+    rise = prof[rows, l1].astype(np.float64) - prof[rows, l0].astype(np.float64)
+    return np.where(gap & ~(con >= rise), rise, con)
 
 
 def _robust_line(pts: np.ndarray, n0: np.ndarray, c0: float, f: float, first: bool, gate_px: float):
