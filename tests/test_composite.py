@@ -26,7 +26,9 @@ from sensiservo.eval.metrics import (
     evaluate_markers,
     false_markers,
 )
+from sensiservo.vision.extract import ExtractParams, extract
 from sensiservo.vision.markers import MarkerError
+from sensiservo.vision.nominal import nominal_camera
 
 needs_photos = pytest.mark.skipif(not photos_available(), reason="ViSP's photographs are missing: apt-get install visp-images-data (or set SENSISERVO_VISP_IMAGES)")
 
@@ -332,3 +334,18 @@ FLOOR = {  # measured on these seeds (finder of 2026-12-17, evening: isolated 76
     "markers_hard_median_px": 0.2,  # issue target 0.3
     "markers_hard_max_px": 0.6,  # = the issue's target (the edge lines' 0.597 on these seeds met it too)
 }
+
+
+@needs_photos
+@pytest.mark.parametrize("seed", [304, 328, 573, 672])
+def test_thin_gap_contrast_finds_a_pale_target_with_clutter_2_to_3_px_beyond(seed):
+    """Light-margin development seeds (scripts/vision_light_margin.py: dark clutter 2-3 px
+    beyond 1-3 sides) whose target the finder missed (its side's blurred gap short of the local
+    contrast, or the light-strip test taking the gap for a strip): with
+    ``RefineParams.thin_gap_contrast`` the corners are within 2 px of the composite's true
+    projection."""
+    img = composite(seed, "clutter")
+    assert light_margin_clutter(img) and max(c["gap_px"] for c in img.params["clutter"]) <= 3.0
+    ex = extract(img.gray, nominal_camera(320, 240), params=ExtractParams(thin_gap_contrast=True))
+    assert ex.found, ex.reason
+    assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0

@@ -2,6 +2,7 @@
 OpenCV twins: the profile analysis, the robust line fit, the distortion model both ways, and
 whole refinements and tracked frames with the kernels switched off."""
 
+import cv2
 import numpy as np
 import pytest
 from spatialmath import SE3
@@ -143,3 +144,46 @@ def test_batched_quad_geometry_equals_the_scalar_functions():
         want = np.array([is_convex_cw(q, angle) for q in Q])
         assert want.any() and not want.all()  # both kinds occur
         assert np.array_equal(convex_cw(Q, angle), want)
+
+
+def _thin_gap_row(x0: float, gap_px: float, levels=(170.0, 205.0, 130.0), width: int = 64) -> np.ndarray:
+    """One image row, pixels (centres at 0, 1, ...) integrating exactly ``levels[0]`` left of
+    ``x0``, ``levels[1]`` over the next ``gap_px`` and ``levels[2]`` beyond."""
+    a, b, c = levels
+    edges = np.arange(width + 1) - 0.5
+
+    def cum(u):  # the integral of the pattern from -0.5 to u
+        u = np.asarray(u, dtype=float)
+        return a * (np.minimum(u, x0) + 0.5) + b * np.clip(u - x0, 0, gap_px) + c * np.maximum(u - x0 - gap_px, 0)
+
+    return np.diff(cum(edges))
+
+
+def test_thin_gap_contrast_equals_the_numpy_reference_and_the_rise():
+    """``RefineParams.thin_gap_contrast`` on a dark side (165), a light gap 2-3 px wide (210)
+    and darker clutter beyond (130), blurred (sigma 1 px): the kernel and its NumPy twin agree,
+    every profile takes the side's own rising step (without the rule, where the blurred gap's
+    local contrast falls short of 20 grey levels, some take the gap's far, falling step 2.4 px
+    out), and its contrast is the rise to the gap's blurred peak, read off the image's pixels,
+    never more."""
+    rng = np.random.default_rng(11)
+    sigma, (a, b, c) = 1.0, (165.0, 210.0, 130.0)
+    took_far_step = 0
+    for gap in (2.0, 2.5, 3.0):
+        x0 = np.sort(30.0 + rng.uniform(0, 1, 12))
+        img = np.stack([_thin_gap_row(x, gap, (a, b, c)) for x in x0]).astype(np.float32)
+        img = cv2.GaussianBlur(np.repeat(img, 5, axis=0), (0, 0), sigma, sigmaY=1e-3)  # (across the rows: none)
+        uv = np.column_stack([x0, 5 * np.arange(12) + 2.0])
+        nv = np.tile([1.0, 0.0], (12, 1))  # outward: the dark side left, then the gap, then the clutter
+        args = (img, uv, nv, 8.0, 4.0, 20.0, 3.0, "either")
+        e, con, valid, (lo, hi), sgn = R._edge_offsets(*args, True)
+        e0, con0, valid0, (lo0, hi0), sgn0 = R._edge_offsets_reference(*args, True)
+        assert np.array_equal(valid, valid0) and np.array_equal(sgn, sgn0)
+        assert np.abs(e - e0).max() < 1e-4 and np.abs(con - con0).max() < 1e-3
+        took_far_step += int(np.sum(R._edge_offsets(*args, False)[4] < 0))
+        rise = img[5 * np.arange(12) + 2].max(axis=1) - a  # the gap's blurred peak in each profile's row
+        assert valid.all() and np.all(sgn > 0) and np.all(np.abs(e) < 1.0), (gap, e, sgn)
+        # (the lobe ends where the derivative is 10 % of its peak, sampled every 0.5 px: up to a
+        # fifth of the rise is left out at its ends)
+        assert np.all(con <= rise + 0.5) and np.all(con >= 0.8 * rise), (gap, rise, con)
+    assert took_far_step >= 3  # the rule is what makes the difference
