@@ -29,6 +29,7 @@ from sensiservo.eval.metrics import (
 from sensiservo.vision.extract import ExtractParams, extract
 from sensiservo.vision.markers import MarkerError
 from sensiservo.vision.nominal import nominal_camera
+from sensiservo.vision.rejection import Check
 
 needs_photos = pytest.mark.skipif(not photos_available(), reason="ViSP's photographs are missing: apt-get install visp-images-data (or set SENSISERVO_VISP_IMAGES)")
 
@@ -349,3 +350,18 @@ def test_thin_gap_contrast_finds_a_pale_target_with_clutter_2_to_3_px_beyond(see
     ex = extract(img.gray, nominal_camera(320, 240), params=ExtractParams(thin_gap_contrast=True))
     assert ex.found, ex.reason
     assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
+
+
+@needs_photos
+@pytest.mark.parametrize("seed", [304, 718])
+def test_a_target_in_view_that_fails_a_check_is_not_reported_out_of_view(seed):
+    """Light-margin development seeds whose target, wholly in view (every corner
+    ``BORDER_MARGIN_PX`` inside, by construction, checked here against the image size), fails
+    its bow check while other dark regions, smaller than it, touch the border: the finder says
+    ``not_found`` with the target's failed check, not ``partly_out_of_view``."""
+    img = composite(seed, "clutter")
+    c = img.corners_px
+    assert np.all(c >= BORDER_MARGIN_PX) and np.all(c <= np.array([320, 240]) - 1 - BORDER_MARGIN_PX)
+    ex = extract(img.gray, nominal_camera(320, 240))
+    assert not ex.found and ex.reason.startswith("not_found"), ex.reason
+    assert ex.rejection is not None and ex.rejection.kind is Check.BOW, ex.rejection

@@ -250,7 +250,7 @@ def extract(
     return again
 
 
-def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams) -> tuple[Detection, list[tuple[Candidate, Refined]], list[Rejection], int]:
+def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams) -> tuple[Detection, list[tuple[Candidate, Refined]], list[Rejection], list[float], tuple | None]:
     """Detection with ``dp``, then the coarse check of its candidates (:func:`_verify`)."""
     found = detect(gray, camera, dp)
     return (found, *_verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1)))
@@ -260,7 +260,8 @@ def _choose(
     found: Detection,
     verified: list[tuple[Candidate, Refined]],
     rejected: list[Rejection],
-    cut_quads: int,
+    cut_quads: list[float],
+    first_rejected: tuple[np.ndarray, Refined] | None,
     gray_f: np.ndarray,
     camera: Camera,
     p: ExtractParams,
@@ -316,7 +317,7 @@ def _choose(
     if last_why is not None:
         return _fail(f"inconsistent: the refined edges failed ({last_why.why})", diag, t_start, last_why.rejection)
     best = next((w for w in rejected if w.kind is not Check.BORDER), None)
-    if cut or cut_quads:
+    if (cut or cut_quads) and not _only_other_dark_regions(first_rejected, cut, cut_quads, ip):
         flaw = f" (the best-ranked candidate in view: {best})" if best else ""
         at_border = next((w for w in rejected if w.kind is Check.BORDER), None)
         return _fail(f"partly_out_of_view: the dark quadrilateral touches the image border{flaw}", diag, t_start, at_border)
@@ -325,6 +326,25 @@ def _choose(
         why = why[:_MAX_REASON_CHARS]
         return _fail(f"not_found: {len(cands)} candidate quadrilateral(s), none with 4 supported edges ({why})", diag, t_start, best)
     return _fail("not_found: no dark quadrilateral in the image", diag, t_start)
+
+
+def _only_other_dark_regions(first_rejected: tuple[np.ndarray, Refined] | None, cut: list, cut_quads: list[float], ip: IdentityParams) -> bool:
+    """Whether what touches the border (the dark regions ``cut``, the candidates of areas
+    ``cut_quads`` with a corner at it) is something else than the target cut off, the
+    best-ranked candidate in view (``first_rejected``: its corners, px, and its failed coarse
+    refinement) being the target that failed a check: none is larger than ``partial_area_ratio``
+    times it, nor a cut region as large and about as dark (``identity.check_cut_off``, the rule
+    for a found quadrilateral). False when that candidate has no grey levels (it failed before
+    its edges were measured)."""
+    if first_rejected is None:
+        return False
+    corners_px, r = first_rejected
+    if not (np.isfinite(r.inside_gray) and np.isfinite(r.outside_gray)):
+        return False
+    area = abs(poly_area(corners_px))
+    if any(a > ip.partial_area_ratio * area for a in cut_quads):
+        return False
+    return check_cut_off(area, r.inside_gray, r.outside_gray, cut, ip) is None
 
 
 def _covers(outer: np.ndarray, inner: np.ndarray, share: float, growth: float) -> bool:
@@ -384,20 +404,22 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
     return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
 
 
-def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams, scale: int = 1) -> tuple[list[tuple[Candidate, Refined]], list[Rejection], int]:
+def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams, scale: int = 1) -> tuple[list[tuple[Candidate, Refined]], list[Rejection], list[float], tuple[np.ndarray, Refined] | None]:
     """The coarse check of the candidates: the verified ones with their coarse refinement, the
-    reasons of the others, and how many had a corner at the border. ``scale``: the candidates
+    reasons of the others, the areas (px^2) of those with a corner at the border, and the first
+    rejected in view (its corners and refinement). ``scale``: the candidates
     come from a search ``scale`` times smaller (their lines are that much coarser: the first
     profiles reach that much further)."""
     ip = p.identity
-    cut_quads = 0
+    cut_quads: list[float] = []
+    first_rejected = None
     coarse = p.preset("coarse", scale)
     verified: list[tuple[Candidate, Refined]] = []
     rejected: list[str] = []
     for c in cands[: p.detect.max_candidates * 2]:
         if (why := check_in_view(c.corners_px, camera, ip)) is not None:
             rejected.append(Rejection(why.kind, why.value, why.limit, _AT_BORDER))
-            cut_quads += 1
+            cut_quads.append(abs(poly_area(c.corners_px)))
             continue
         r = refine(gray_f, camera, c.corners_px, coarse)
         if r.ok and (why := check_shape(r.corners_xy, ip) or check_darkness(r.inside_gray, r.outside_gray, ip)) is not None:
@@ -406,7 +428,8 @@ def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: Extra
             verified.append((c, r))
         else:
             rejected.append(r.rejection)
-    return verified, rejected, cut_quads
+            first_rejected = first_rejected or (c.corners_px, r)
+    return verified, rejected, cut_quads, first_rejected
 
 
 def to_json_dict(extraction: Extraction) -> dict:
