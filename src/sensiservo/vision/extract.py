@@ -85,6 +85,11 @@ class PassParams:
     # "full", the chosen candidate's refinement: it starts from the coarse lines (already
     # within a few tenths of a px), so at most this many passes, without a RANSAC start
     full_iterations: int = 1
+    # when nothing holds, look once more with ``RefineParams.thin_gap_contrast`` (the preset
+    # ``"thin_gap"``), a second look only: a frame found without it is not changed (2026-12-21,
+    # chosen on the development split: docs/vision.md, "Single frames where all four sides
+    # border a light background"; the rule on every frame found more there but lost on mire-2)
+    thin_gap_retry: bool = True
 
     def __post_init__(self) -> None:
         if self.coarse_step_px <= 0 or self.coarse_reach_px <= 0 or self.coarse_reach_per_scale_px < 0:
@@ -158,6 +163,18 @@ class ExtractParams:
         """
         return _preset(self, name, int(scale))
 
+    def preset_params(self, name: str) -> ExtractParams:
+        """The whole parameter set of a second look: ``"thin_gap"``, this one with
+        ``RefineParams.thin_gap_contrast`` (:func:`extract` when nothing held,
+        ``PassParams.thin_gap_retry``).
+
+        >>> ExtractParams().preset_params("thin_gap").refine.thin_gap_contrast
+        True
+        """
+        if name != "thin_gap":
+            raise ValueError(f"ExtractParams.preset_params: unknown preset {name!r}; choose from thin_gap")
+        return _thin_gap(self)
+
     def detect_preset(self, name: str) -> DetectParams:
         """The detection of :func:`extract`'s second searches: ``"full_resolution"`` (a reduced
         search found nothing that holds) or ``"fallback"`` (the other line detector,
@@ -169,6 +186,11 @@ class ExtractParams:
                 raise ValueError("ExtractParams.detect_preset: no 'fallback' (DetectParams.fallback_segments is None)")
             return dataclasses.replace(self.detect, segments=self.detect.fallback_segments, fallback_segments=None)
         raise ValueError(f"ExtractParams.detect_preset: unknown preset {name!r}; choose from {', '.join(DETECT_PRESETS)}")
+
+
+@functools.lru_cache(maxsize=8)
+def _thin_gap(p: ExtractParams) -> ExtractParams:
+    return ExtractParams(p.detect, dataclasses.replace(p.refine, thin_gap_contrast=True), p.identity, p.track, p.passes)
 
 
 @functools.lru_cache(maxsize=32)
@@ -228,10 +250,27 @@ def extract(
     if previous is not None and (previous.n_points != 4):
         raise ValueError("extract: previous must be a 4-corner FeatureSet")
     gray_f = gray.astype(np.float32)
-    search = _search(gray, gray_f, camera, p, p.detect)
+    detections: dict = {}  # the detections by their parameters: the second look reuses them
+    ex = _extract(gray, gray_f, camera, p, previous, reference, t_start, detections)
+    if ex.found or not p.passes.thin_gap_retry or p.refine.thin_gap_contrast:
+        return ex
+    # nothing held: look once more with the thin gap's contrast (``RefineParams.thin_gap_contrast``:
+    # a pale or blurred target whose light margin, 2-3 px, is cut short by darker clutter), as
+    # a second look only, so that nothing found without it changes
+    again = _extract(gray, gray_f, camera, p.preset_params("thin_gap"), previous, reference, t_start, detections)
+    if not again.found:
+        return ex
+    again.diagnostics["thin_gap_retry"] = True
+    return again
+
+
+def _extract(gray, gray_f, camera: Camera, p: ExtractParams, previous, reference, t_start: float, detections: dict) -> Extraction:
+    """:func:`extract` with the parameters ``p``: the search, the choice, the other line
+    detector's search when nothing held (``detections``: the detections already made)."""
+    search = _search(gray, gray_f, camera, p, p.detect, detections)
     if not search[1] and search[0].diagnostics.get("detect_scale", 1) > 1:
         # the reduced search found nothing that holds: search the full resolution
-        search = _search(gray, gray_f, camera, p, p.detect_preset("full_resolution"))
+        search = _search(gray, gray_f, camera, p, p.detect_preset("full_resolution"), detections)
     ex = _choose(*search, gray_f, camera, p, previous, reference, t_start)
     hidden = ex.found and ex.diagnostics["hidden_sides"] > 0
     if (ex.found and not hidden) or p.detect.fallback_segments in (None, p.detect.segments):
@@ -241,7 +280,7 @@ def extract(
     # crosses, so a clear side may get no segment; LSD grows its segments from the gradient
     # orientation, but proposes more quadrilaterals and costs more on texture: the second search)
     dp = p.detect_preset("fallback")
-    again = _choose(*_search(gray, gray_f, camera, p, dp), gray_f, camera, p, previous, reference, t_start)
+    again = _choose(*_search(gray, gray_f, camera, p, dp, detections), gray_f, camera, p, previous, reference, t_start)
     again.diagnostics["fallback_segments"] = dp.segments
     if hidden and not (again.found and again.diagnostics["hidden_sides"] == 0):
         # a target whose side is partly hidden (``RefineParams.min_seen_support``) holds unless
@@ -250,9 +289,12 @@ def extract(
     return again
 
 
-def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams) -> tuple[Detection, list[tuple[Candidate, Refined]], list[Rejection], list[float], tuple | None]:
-    """Detection with ``dp``, then the coarse check of its candidates (:func:`_verify`)."""
-    found = detect(gray, camera, dp)
+def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams, detections: dict) -> tuple[Detection, list[tuple[Candidate, Refined]], list[Rejection], list[float], tuple | None]:
+    """Detection with ``dp`` (once per image: ``detections``), then the coarse check of its
+    candidates (:func:`_verify`)."""
+    if dp not in detections:
+        detections[dp] = detect(gray, camera, dp)
+    found = detections[dp]
     return (found, *_verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1)))
 
 
