@@ -14,6 +14,10 @@ own frozen parameters:
 4. **tracking** (``vision.tracking``, :class:`TrackParams`): :func:`track`, the closed loop's
    local search around predicted corners instead of detection.
 
+When nothing holds, :func:`extract` looks once more with the thin gap's contrast
+(``RefineParams.thin_gap_contrast``, ``PassParams.thin_gap_retry``: a pale or blurred target
+whose thin light margin is cut short by darker clutter), a second look only.
+
 **The policy in one place.** :class:`ExtractParams` holds every value the finder uses: the
 stage objects above and :class:`PassParams` (how the refinement passes differ). Its defaults
 are what runs, chosen on the development split (mire-2 frames 1-250, synthetic seeds 0-99;

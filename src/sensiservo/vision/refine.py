@@ -130,11 +130,11 @@ class RefineParams:
     # the gap never reaches its own light level, so its brightest level is short of the
     # card's) has at least its own rise (over the derivative's lobe round the peak, above the
     # centroid's 10 % threshold) as its contrast, not only the local one, which then falls
-    # below ``min_contrast_gray`` on a pale or blurred target. Off (2026-12-21): on the
-    # development split it gains (light-margin set 146 -> 150 of 166 within 2 px, synthetic
-    # clutter 85 -> 88 and hard 67 -> 84 found, mire-2 frames 1-250 215 -> 216 found with one
-    # more 3.0 px "wrong"), but on the synthetic validation seeds' clutter it found 79 with 6
-    # wrong against 80 with 4 (issue 25: no loss there); docs/vision.md, "Single frames ..."
+    # below ``min_contrast_gray`` on a pale or blurred target. Off: on every frame (2026-12-21,
+    # the development split) it gains on the synthetic and light-margin sets but trades mire-2
+    # frames both ways, and on the synthetic validation clutter it found 79 with 6 wrong against
+    # 80 with 4; ``extract`` looks once more with it when nothing holds
+    # (``PassParams.thin_gap_retry``; docs/vision.md, "Single frames where all four sides ...")
     thin_gap_contrast: bool = False
     # Which step on a profile is the edge. "rising": the strongest dark-to-bright step (the
     # target dark inside, bright outside). "either": that, or where a profile has none, its
