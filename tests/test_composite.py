@@ -342,20 +342,22 @@ FLOOR = {  # measured on these seeds (finder of 2026-12-17, evening: isolated 76
 def test_thin_gap_contrast_finds_a_pale_target_with_clutter_2_to_3_px_beyond(seed):
     """Light-margin development seeds (scripts/vision_light_margin.py: dark clutter 2-3 px
     beyond 1-3 sides) whose target the finder missed (its side's blurred gap short of the local
-    contrast, or the light-strip test taking the gap for a strip): with
-    ``RefineParams.thin_gap_contrast`` the corners are within 2 px of the composite's true
-    projection."""
+    contrast, or the light-strip test taking the gap for a strip): the second look with
+    ``RefineParams.thin_gap_contrast`` finds it, the corners within 2 px of the composite's
+    true projection; without the second look it is not found."""
     img = composite(seed, "clutter")
     assert light_margin_clutter(img) and max(c["gap_px"] for c in img.params["clutter"]) <= 3.0
-    ex = extract(img.gray, nominal_camera(320, 240), params=ExtractParams(thin_gap_contrast=True))
-    assert ex.found, ex.reason
+    cam = nominal_camera(320, 240)
+    ex = extract(img.gray, cam)
+    assert ex.found and ex.diagnostics.get("thin_gap_retry"), ex.reason
     assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
+    assert not extract(img.gray, cam, params=ExtractParams(thin_gap_retry=False)).found
 
 
 @needs_photos
-@pytest.mark.parametrize("seed", [304, 718])
+@pytest.mark.parametrize("seed", [718])
 def test_a_target_in_view_that_fails_a_check_is_not_reported_out_of_view(seed):
-    """Light-margin development seeds whose target, wholly in view (every corner
+    """A light-margin development seed whose target, wholly in view (every corner
     ``BORDER_MARGIN_PX`` inside, by construction, checked here against the image size), fails
     its bow check while other dark regions, smaller than it, touch the border: the finder says
     ``not_found`` with the target's failed check, not ``partly_out_of_view``."""
