@@ -263,6 +263,7 @@ def extract(
     # a second look only, so that nothing found without it changes
     again = _extract(gray, gray_f, camera, p.preset_params("thin_gap"), previous, reference, t_start, detections)
     if not again.found:
+        ex.diagnostics["time_ms"] = again.diagnostics["time_ms"]  # (both looks)
         return ex
     again.diagnostics["thin_gap_retry"] = True
     return again
