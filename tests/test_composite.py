@@ -26,7 +26,10 @@ from sensiservo.eval.metrics import (
     evaluate_markers,
     false_markers,
 )
+from sensiservo.vision.extract import ExtractParams, extract
 from sensiservo.vision.markers import MarkerError
+from sensiservo.vision.nominal import nominal_camera
+from sensiservo.vision.rejection import Check
 
 needs_photos = pytest.mark.skipif(not photos_available(), reason="ViSP's photographs are missing: apt-get install visp-images-data (or set SENSISERVO_VISP_IMAGES)")
 
@@ -332,3 +335,35 @@ FLOOR = {  # measured on these seeds (finder of 2026-12-17, evening: isolated 76
     "markers_hard_median_px": 0.2,  # issue target 0.3
     "markers_hard_max_px": 0.6,  # = the issue's target (the edge lines' 0.597 on these seeds met it too)
 }
+
+
+@needs_photos
+@pytest.mark.parametrize("seed", [304, 328, 573, 672])
+def test_thin_gap_contrast_finds_a_pale_target_with_clutter_2_to_3_px_beyond(seed):
+    """Light-margin development seeds (scripts/vision_light_margin.py: dark clutter 2-3 px
+    beyond 1-3 sides) whose target the finder missed (its side's blurred gap short of the local
+    contrast, or the light-strip test taking the gap for a strip): the second look with
+    ``RefineParams.thin_gap_contrast`` finds it, the corners within 2 px of the composite's
+    true projection; without the second look it is not found."""
+    img = composite(seed, "clutter")
+    assert light_margin_clutter(img) and max(c["gap_px"] for c in img.params["clutter"]) <= 3.0
+    cam = nominal_camera(320, 240)
+    ex = extract(img.gray, cam)
+    assert ex.found and ex.diagnostics.get("thin_gap_retry"), ex.reason
+    assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
+    assert not extract(img.gray, cam, params=ExtractParams(thin_gap_retry=False)).found
+
+
+@needs_photos
+@pytest.mark.parametrize("seed", [718])
+def test_a_target_in_view_that_fails_a_check_is_not_reported_out_of_view(seed):
+    """A light-margin development seed whose target, wholly in view (every corner
+    ``BORDER_MARGIN_PX`` inside, by construction, checked here against the image size), fails
+    its bow check while other dark regions, smaller than it, touch the border: the finder says
+    ``not_found`` with the target's failed check, not ``partly_out_of_view``."""
+    img = composite(seed, "clutter")
+    c = img.corners_px
+    assert np.all(c >= BORDER_MARGIN_PX) and np.all(c <= np.array([320, 240]) - 1 - BORDER_MARGIN_PX)
+    ex = extract(img.gray, nominal_camera(320, 240))
+    assert not ex.found and ex.reason.startswith("not_found"), ex.reason
+    assert ex.rejection is not None and ex.rejection.kind is Check.BOW, ex.rejection

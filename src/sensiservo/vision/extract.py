@@ -14,6 +14,10 @@ own frozen parameters:
 4. **tracking** (``vision.tracking``, :class:`TrackParams`): :func:`track`, the closed loop's
    local search around predicted corners instead of detection.
 
+When nothing holds, :func:`extract` looks once more with the thin gap's contrast
+(``RefineParams.thin_gap_contrast``, ``PassParams.thin_gap_retry``: a pale or blurred target
+whose thin light margin is cut short by darker clutter), a second look only.
+
 **The policy in one place.** :class:`ExtractParams` holds every value the finder uses: the
 stage objects above and :class:`PassParams` (how the refinement passes differ). Its defaults
 are what runs, chosen on the development split (mire-2 frames 1-250, synthetic seeds 0-99;
@@ -85,6 +89,11 @@ class PassParams:
     # "full", the chosen candidate's refinement: it starts from the coarse lines (already
     # within a few tenths of a px), so at most this many passes, without a RANSAC start
     full_iterations: int = 1
+    # when nothing holds, look once more with ``RefineParams.thin_gap_contrast`` (the preset
+    # ``"thin_gap"``), a second look only: a frame found without it is not changed (2026-12-21,
+    # chosen on the development split: docs/vision.md, "Single frames where all four sides
+    # border a light background"; the rule on every frame found more there but lost on mire-2)
+    thin_gap_retry: bool = True
 
     def __post_init__(self) -> None:
         if self.coarse_step_px <= 0 or self.coarse_reach_px <= 0 or self.coarse_reach_per_scale_px < 0:
@@ -158,6 +167,18 @@ class ExtractParams:
         """
         return _preset(self, name, int(scale))
 
+    def preset_params(self, name: str) -> ExtractParams:
+        """The whole parameter set of a second look: ``"thin_gap"``, this one with
+        ``RefineParams.thin_gap_contrast`` (:func:`extract` when nothing held,
+        ``PassParams.thin_gap_retry``).
+
+        >>> ExtractParams().preset_params("thin_gap").refine.thin_gap_contrast
+        True
+        """
+        if name != "thin_gap":
+            raise ValueError(f"ExtractParams.preset_params: unknown preset {name!r}; choose from thin_gap")
+        return _thin_gap(self)
+
     def detect_preset(self, name: str) -> DetectParams:
         """The detection of :func:`extract`'s second searches: ``"full_resolution"`` (a reduced
         search found nothing that holds) or ``"fallback"`` (the other line detector,
@@ -169,6 +190,11 @@ class ExtractParams:
                 raise ValueError("ExtractParams.detect_preset: no 'fallback' (DetectParams.fallback_segments is None)")
             return dataclasses.replace(self.detect, segments=self.detect.fallback_segments, fallback_segments=None)
         raise ValueError(f"ExtractParams.detect_preset: unknown preset {name!r}; choose from {', '.join(DETECT_PRESETS)}")
+
+
+@functools.lru_cache(maxsize=8)
+def _thin_gap(p: ExtractParams) -> ExtractParams:
+    return ExtractParams(p.detect, dataclasses.replace(p.refine, thin_gap_contrast=True), p.identity, p.track, p.passes)
 
 
 @functools.lru_cache(maxsize=32)
@@ -228,10 +254,28 @@ def extract(
     if previous is not None and (previous.n_points != 4):
         raise ValueError("extract: previous must be a 4-corner FeatureSet")
     gray_f = gray.astype(np.float32)
-    search = _search(gray, gray_f, camera, p, p.detect)
+    detections: dict = {}  # the detections by their parameters: the second look reuses them
+    ex = _extract(gray, gray_f, camera, p, previous, reference, t_start, detections)
+    if ex.found or not p.passes.thin_gap_retry or p.refine.thin_gap_contrast:
+        return ex
+    # nothing held: look once more with the thin gap's contrast (``RefineParams.thin_gap_contrast``:
+    # a pale or blurred target whose light margin, 2-3 px, is cut short by darker clutter), as
+    # a second look only, so that nothing found without it changes
+    again = _extract(gray, gray_f, camera, p.preset_params("thin_gap"), previous, reference, t_start, detections)
+    if not again.found:
+        ex.diagnostics["time_ms"] = again.diagnostics["time_ms"]  # (both looks)
+        return ex
+    again.diagnostics["thin_gap_retry"] = True
+    return again
+
+
+def _extract(gray, gray_f, camera: Camera, p: ExtractParams, previous, reference, t_start: float, detections: dict) -> Extraction:
+    """:func:`extract` with the parameters ``p``: the search, the choice, the other line
+    detector's search when nothing held (``detections``: the detections already made)."""
+    search = _search(gray, gray_f, camera, p, p.detect, detections)
     if not search[1] and search[0].diagnostics.get("detect_scale", 1) > 1:
         # the reduced search found nothing that holds: search the full resolution
-        search = _search(gray, gray_f, camera, p, p.detect_preset("full_resolution"))
+        search = _search(gray, gray_f, camera, p, p.detect_preset("full_resolution"), detections)
     ex = _choose(*search, gray_f, camera, p, previous, reference, t_start)
     hidden = ex.found and ex.diagnostics["hidden_sides"] > 0
     if (ex.found and not hidden) or p.detect.fallback_segments in (None, p.detect.segments):
@@ -241,7 +285,7 @@ def extract(
     # crosses, so a clear side may get no segment; LSD grows its segments from the gradient
     # orientation, but proposes more quadrilaterals and costs more on texture: the second search)
     dp = p.detect_preset("fallback")
-    again = _choose(*_search(gray, gray_f, camera, p, dp), gray_f, camera, p, previous, reference, t_start)
+    again = _choose(*_search(gray, gray_f, camera, p, dp, detections), gray_f, camera, p, previous, reference, t_start)
     again.diagnostics["fallback_segments"] = dp.segments
     if hidden and not (again.found and again.diagnostics["hidden_sides"] == 0):
         # a target whose side is partly hidden (``RefineParams.min_seen_support``) holds unless
@@ -250,9 +294,12 @@ def extract(
     return again
 
 
-def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams) -> tuple[Detection, list[tuple[Candidate, Refined]], list[Rejection], int]:
-    """Detection with ``dp``, then the coarse check of its candidates (:func:`_verify`)."""
-    found = detect(gray, camera, dp)
+def _search(gray: np.ndarray, gray_f: np.ndarray, camera: Camera, p: ExtractParams, dp: DetectParams, detections: dict) -> tuple[Detection, list[tuple[Candidate, Refined]], list[Rejection], list[float], tuple | None]:
+    """Detection with ``dp`` (once per image: ``detections``), then the coarse check of its
+    candidates (:func:`_verify`)."""
+    if dp not in detections:
+        detections[dp] = detect(gray, camera, dp)
+    found = detections[dp]
     return (found, *_verify(found.candidates, gray_f, camera, p, found.diagnostics.get("detect_scale", 1)))
 
 
@@ -260,7 +307,8 @@ def _choose(
     found: Detection,
     verified: list[tuple[Candidate, Refined]],
     rejected: list[Rejection],
-    cut_quads: int,
+    cut_quads: list[float],
+    first_rejected: tuple[np.ndarray, Refined] | None,
     gray_f: np.ndarray,
     camera: Camera,
     p: ExtractParams,
@@ -316,7 +364,7 @@ def _choose(
     if last_why is not None:
         return _fail(f"inconsistent: the refined edges failed ({last_why.why})", diag, t_start, last_why.rejection)
     best = next((w for w in rejected if w.kind is not Check.BORDER), None)
-    if cut or cut_quads:
+    if (cut or cut_quads) and not _only_other_dark_regions(first_rejected, cut, cut_quads, ip):
         flaw = f" (the best-ranked candidate in view: {best})" if best else ""
         at_border = next((w for w in rejected if w.kind is Check.BORDER), None)
         return _fail(f"partly_out_of_view: the dark quadrilateral touches the image border{flaw}", diag, t_start, at_border)
@@ -325,6 +373,25 @@ def _choose(
         why = why[:_MAX_REASON_CHARS]
         return _fail(f"not_found: {len(cands)} candidate quadrilateral(s), none with 4 supported edges ({why})", diag, t_start, best)
     return _fail("not_found: no dark quadrilateral in the image", diag, t_start)
+
+
+def _only_other_dark_regions(first_rejected: tuple[np.ndarray, Refined] | None, cut: list, cut_quads: list[float], ip: IdentityParams) -> bool:
+    """Whether what touches the border (the dark regions ``cut``, the candidates of areas
+    ``cut_quads`` with a corner at it) is something else than the target cut off, the
+    best-ranked candidate in view (``first_rejected``: its corners, px, and its failed coarse
+    refinement) being the target that failed a check: none is larger than ``partial_area_ratio``
+    times it, nor a cut region as large and about as dark (``identity.check_cut_off``, the rule
+    for a found quadrilateral). False when that candidate has no grey levels (it failed before
+    its edges were measured)."""
+    if first_rejected is None:
+        return False
+    corners_px, r = first_rejected
+    if not (np.isfinite(r.inside_gray) and np.isfinite(r.outside_gray)):
+        return False
+    area = abs(poly_area(corners_px))
+    if any(a > ip.partial_area_ratio * area for a in cut_quads):
+        return False
+    return check_cut_off(area, r.inside_gray, r.outside_gray, cut, ip) is None
 
 
 def _covers(outer: np.ndarray, inner: np.ndarray, share: float, growth: float) -> bool:
@@ -384,20 +451,22 @@ def _track(gray: np.ndarray, camera: Camera, guess: np.ndarray, p: ExtractParams
     return _success(r, Candidate(corners_px, "track"), camera, labels, diag, t_start)
 
 
-def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams, scale: int = 1) -> tuple[list[tuple[Candidate, Refined]], list[Rejection], int]:
+def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: ExtractParams, scale: int = 1) -> tuple[list[tuple[Candidate, Refined]], list[Rejection], list[float], tuple[np.ndarray, Refined] | None]:
     """The coarse check of the candidates: the verified ones with their coarse refinement, the
-    reasons of the others, and how many had a corner at the border. ``scale``: the candidates
+    reasons of the others, the areas (px^2) of those with a corner at the border, and the first
+    rejected in view (its corners and refinement). ``scale``: the candidates
     come from a search ``scale`` times smaller (their lines are that much coarser: the first
     profiles reach that much further)."""
     ip = p.identity
-    cut_quads = 0
+    cut_quads: list[float] = []
+    first_rejected = None
     coarse = p.preset("coarse", scale)
     verified: list[tuple[Candidate, Refined]] = []
     rejected: list[str] = []
     for c in cands[: p.detect.max_candidates * 2]:
         if (why := check_in_view(c.corners_px, camera, ip)) is not None:
             rejected.append(Rejection(why.kind, why.value, why.limit, _AT_BORDER))
-            cut_quads += 1
+            cut_quads.append(abs(poly_area(c.corners_px)))
             continue
         r = refine(gray_f, camera, c.corners_px, coarse)
         if r.ok and (why := check_shape(r.corners_xy, ip) or check_darkness(r.inside_gray, r.outside_gray, ip)) is not None:
@@ -406,7 +475,8 @@ def _verify(cands: list[Candidate], gray_f: np.ndarray, camera: Camera, p: Extra
             verified.append((c, r))
         else:
             rejected.append(r.rejection)
-    return verified, rejected, cut_quads
+            first_rejected = first_rejected or (c.corners_px, r)
+    return verified, rejected, cut_quads, first_rejected
 
 
 def to_json_dict(extraction: Extraction) -> dict:
