@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from spatialmath import SE3
 
-from sensiservo.sim.gate import DEPTH_FACTOR, predict_points, predicted_span, rejected
+from sensiservo.sim.gate import DEPTH_FACTOR, predict_points, rejected
 
 
 def project(P):
@@ -22,10 +22,10 @@ def scene():
     return P0, M, P1
 
 
-def gate_of(P0, z_est, M, measured, gate):
+def gate_of(P0, z_est, M, measured, gate, factor=DEPTH_FACTOR):
     pts = project(P0)
-    pred, usable = predict_points(pts, z_est, M.R, M.t)
-    return rejected(measured, pred, usable, gate, predicted_span(pts, z_est, M.R, M.t))
+    _, usable = predict_points(pts, z_est, M.R, M.t)
+    return rejected(measured, pts, z_est, M.R, M.t, usable, gate, factor)
 
 
 @pytest.mark.parametrize("factor", [0.55, 0.8, 1.0, 1.3, 1.9])
@@ -34,8 +34,9 @@ def test_a_depth_error_within_the_factor_is_not_a_rejection(scene, factor):
     bad, dev = gate_of(P0, P0[:, 2] * factor, M, project(P1), gate=1e-3)  # a gate of ~2 px
     assert not bad and dev < 1e-9
     if factor != 1.0:  # the one-point prediction of that depth is itself off by more than the gate
-        pred, usable = predict_points(project(P0), P0[:, 2] * factor, M.R, M.t)
-        assert rejected(project(P1), pred, usable, 1e-3)[0]
+        bad, dev = gate_of(P0, P0[:, 2] * factor, M, project(P1), gate=1e-3, factor=1.0)
+        pred, _ = predict_points(project(P0), P0[:, 2] * factor, M.R, M.t)
+        assert bad and dev == pytest.approx(np.linalg.norm(project(P1) - pred, axis=1).max(), rel=1e-12)
 
 
 def test_a_point_off_its_ray_is_rejected_by_its_distance(scene):
@@ -60,13 +61,35 @@ def test_a_point_along_its_ray_beyond_any_plausible_depth_is_rejected(scene):
 
 
 def test_an_end_behind_the_camera_shortens_the_span(scene):
+    """A step forward past half the nearest depth: that point's near end is behind the camera, so
+    its segment runs from the estimated depth's prediction to the far end; a measured point
+    beyond that prediction toward where the near end would be is measured from the prediction."""
     P0, _, _ = scene
     M = SE3.Trans(0.0, 0.0, 0.5)  # forward past half the nearest depth (0.6-1.0 m / 2)
     pts = project(P0)
-    near, far = predicted_span(pts, P0[:, 2], M.R, M.t)
-    pred, usable = predict_points(pts, P0[:, 2], M.R, M.t)
+    z = P0[:, 2]
+    pred, usable = predict_points(pts, z, M.R, M.t)
     assert usable
-    behind = P0[:, 2] / DEPTH_FACTOR <= 0.5
-    assert behind.any()
-    np.testing.assert_array_equal(near[behind], pred[behind])
-    np.testing.assert_allclose(far, project((M.inv() * (P0 * DEPTH_FACTOR).T).T), atol=1e-12)
+    i = int(np.argmin(z))
+    assert z[i] / DEPTH_FACTOR <= 0.5  # its near end is behind the camera after the step
+    far = project((M.inv() * (P0 * DEPTH_FACTOR).T).T)
+    meas = pred.copy()
+    meas[i] = pred[i] + 0.3 * (pred[i] - far[i])  # beyond the prediction, away from the far end
+    bad, dev = rejected(meas, pts, z, M.R, M.t, usable, gate=1e-3)
+    assert bad and dev == pytest.approx(0.3 * np.linalg.norm(pred[i] - far[i]), rel=1e-9)
+    meas[i] = pred[i] + 0.5 * (far[i] - pred[i])  # between the prediction and the far end
+    assert not rejected(meas, pts, z, M.R, M.t, usable, gate=1e-3)[0]
+
+
+def test_scenes_and_no_depth(scene):
+    """Leading scene axes are kept; a scene without a depth (NaN) has a NaN deviation, and is
+    not rejected (its prediction is unusable)."""
+    P0, M, P1 = scene
+    pts, meas = project(P0), project(P1)
+    z = np.stack([P0[:, 2], P0[:, 2]])
+    z[1, 2] = np.nan
+    stack = lambda a: np.stack([a, a])  # noqa: E731
+    _, usable = predict_points(stack(pts), z, stack(M.R), stack(M.t))
+    bad, dev = rejected(stack(meas), stack(pts), z, stack(M.R), stack(M.t), usable, gate=1e-3)
+    assert usable.tolist() == [True, False] and bad.tolist() == [False, False]
+    assert dev[0] < 1e-12 and np.isnan(dev[1])

@@ -39,7 +39,7 @@ from ..robot.kinematics import se3_exp
 from ..features.geometry import area_distances, directed_lines, line_angle_cs, polygon_line_directions, polygon_lines
 from ..vision import Camera
 from . import stops
-from .gate import GATE, predict_points, predicted_span, rejected
+from .gate import GATE, predict_points, rejected
 from .guard import Guard, depth_median, feature_error
 from .active import AUTO, resolve_active_step
 from .scene import RectangleTarget
@@ -348,8 +348,7 @@ def run_batch(
         predicted, usable = predict_points(P, st.zp[idx], step[:, :3, :3], step[:, :3, 3])
         P_new, L_new, ok = sense(idx, T[idx])
         if gate is not None:
-            span = predicted_span(P, st.zp[idx], step[:, :3, :3], step[:, :3, 3])
-            bad, dev = rejected(P_new, predicted, usable, gate, span)
+            bad, dev = rejected(P_new, P, st.zp[idx], step[:, :3, :3], step[:, :3, 3], usable, gate)
             bad &= ok
             for i in np.flatnonzero(bad):
                 out.reason[idx[i]] = stops.reason(stops.FEATURES_LOST, stops.gate_rejected(dev[i], gate))

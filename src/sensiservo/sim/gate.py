@@ -8,8 +8,8 @@ picked). The predicted points are also the image sensor's search hint.
 What a depth error can explain is not a reason to reject: a point seen again after a known
 motion lies on the image of its viewing ray (its epipolar line), where along it depending on
 its depth. So the deviation is measured from the segment of that line that the depths within
-:data:`DEPTH_FACTOR` of the estimate give (:func:`predicted_span`; the image of a 3-D segment
-ahead of the camera is a segment), not from the one point of the estimated depth. A wrong or
+:data:`DEPTH_FACTOR` of the estimate give (:func:`rejected`; the image of a 3-D segment ahead
+of the camera is a segment), not from the one point of the estimated depth. A wrong or
 half-hidden target moves points off their rays, or along them beyond any plausible depth.
 
 Both loops (one scene, ``run_loop``; N scenes, ``run_batch``) call these functions on arrays
@@ -21,20 +21,24 @@ every depth is finite and every point stays ahead of the camera.
 >>> xy, usable = predict_points(pts, z, np.eye(3), np.array([0.0, 0.0, -1.0]))  # 1 m back
 >>> xy.tolist(), bool(usable)
 ([[0.05, 0.0], [-0.05, 0.0]], True)
->>> rejected(xy + [0.0, 0.06], xy, usable, gate=0.05)[0].tolist()
+>>> rejected(xy + [0.0, 0.06], pts, z, np.eye(3), np.array([0.0, 0.0, -1.0]), usable, gate=0.05)[0].tolist()
 True
->>> span = predicted_span(pts, z, np.eye(3), np.array([0.0, 0.0, -1.0]))   # depths 0.5 to 2 m
->>> round(float(span[0][0, 0]), 4), round(float(span[1][0, 0]), 4)  # point 0's x, along its ray
-(0.0333, 0.0667)
->>> rejected(xy + [0.015, 0.0], xy, usable, gate=0.01, span=span)[0].tolist()   # a depth 1.5x short explains it
+>>> # 0.015 along the ray (the x axis here): what a depth 1.5x too short gives -- no rejection
+>>> rejected(xy + [0.015, 0.0], pts, z, np.eye(3), np.array([0.0, 0.0, -1.0]), usable, gate=0.01)[0].tolist()
 False
+>>> rejected(xy + [0.015, 0.0], pts, z, np.eye(3), np.array([0.0, 0.0, -1.0]), usable, gate=0.01, factor=1.0)[0].tolist()
+True
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["GATE", "DEPTH_FACTOR", "moved_points", "predict_points", "predicted_span", "rejected"]
+from .._jit import jit
+
+__all__ = ["GATE", "DEPTH_FACTOR", "moved_points", "predict_points", "rejected"]
 
 #: the loops' default gate (normalized units, ~90 px for the default camera); also the margin
 #: the proposed law's field-of-view rule keeps (``control.visibility``)
@@ -46,34 +50,15 @@ GATE = 0.05
 DEPTH_FACTOR = 2.0
 
 
-def _moved(points: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarray):
-    """:func:`moved_points` with the in-front test per point ``(..., n)``."""
-    P = np.concatenate([points, np.ones(points.shape[:-1] + (1,))], axis=-1) * z[..., None]
-    Q = np.matmul(P - t[..., None, :], R)  # coordinates in the new camera frame: R^T (P - t), row by row
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return Q[..., :2] / Q[..., 2:3], Q[..., 2] > 0
-
-
 def moved_points(points: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarray):
     """Image points ``(..., n, 2)`` at depths ``z (..., n)`` seen again after the camera moved by
     ``(R, t)`` (``(..., 3, 3)``, ``(..., 3)``: new frame in the old): ``project(R^T (z m - t))``.
     Returns ``(points, in front)``, the second ``(...)`` bool (all points ahead of the camera)."""
-    xy, front = _moved(points, z, R, t)
-    return xy, np.all(front, axis=-1)
-
-
-def predicted_span(points: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarray, factor: float = DEPTH_FACTOR):
-    """``(near, far)``, each ``(..., n, 2)``: where each point appears after the motion at its depth
-    divided and multiplied by ``factor``, the ends of the segment of its epipolar line that
-    :func:`rejected` measures from. An end behind the camera after the motion (a step forward
-    past the nearer depth) is replaced by the prediction at the estimated depth itself, so the
-    segment only shortens (toward the one-point prediction, never beyond what is in view)."""
-    xy, front = _moved(points, z, R, t)
-    ends = []
-    for zk in (z / factor, z * factor):
-        e, ok = _moved(points, zk, R, t)
-        ends.append(np.where(ok[..., None], e, xy))
-    return ends[0], ends[1]
+    P = np.concatenate([points, np.ones(points.shape[:-1] + (1,))], axis=-1) * z[..., None]
+    Q = np.matmul(P - t[..., None, :], R)  # coordinates in the new camera frame: R^T (P - t), row by row
+    front = np.all(Q[..., 2] > 0, axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return Q[..., :2] / Q[..., 2:3], front
 
 
 def predict_points(points: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarray):
@@ -83,20 +68,60 @@ def predict_points(points: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarr
     return xy, front & np.all(np.isfinite(z), axis=-1)
 
 
-def rejected(measured: np.ndarray, predicted: np.ndarray, usable: np.ndarray, gate: float, span=None):
-    """``(rejected, deviation)``, both ``(...)``: the largest distance of a measured point
-    ``(..., n, 2)`` from its prediction, and whether it exceeds ``gate`` where the prediction
-    is usable (an unusable prediction rejects nothing). ``span``: :func:`predicted_span`'s
-    ``(near, far)``; the distance is then from the segment between them, which holds the
-    prediction (so it is never larger than without)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        if span is None:
-            off = measured - predicted
-        else:
-            near, far = span
-            d, w = far - near, measured - near
-            dd = (d * d).sum(-1)
-            s = np.clip(np.where(dd > 0, (w * d).sum(-1) / np.where(dd > 0, dd, 1.0), 0.0), 0.0, 1.0)
-            off = w - s[..., None] * d
-        dev = np.sqrt((off**2).sum(-1)).max(-1)
+def rejected(measured: np.ndarray, points: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarray, usable: np.ndarray, gate: float, factor: float = DEPTH_FACTOR):
+    """``(rejected, deviation)``, both ``(...)``, for measured points ``(..., n, 2)`` after the
+    motion ``(R, t)`` of :func:`moved_points` from ``points`` at depths ``z``: the largest
+    distance of a measured point from the image of its viewing ray between the depths
+    ``z / factor`` and ``z * factor`` (the module docstring; ``factor`` 1: from the one
+    prediction), and whether it exceeds ``gate`` where the prediction is usable (an unusable
+    prediction rejects nothing). An end of that segment behind the camera after the motion (a
+    step forward past the nearer depth) is replaced by the estimated depth's prediction, so the
+    segment only shortens, toward the one-point prediction, which it always holds: this gate
+    never rejects what the one-point gate accepts. One compiled pass over scenes and points."""
+    lead = measured.shape[:-2]
+    n = measured.shape[-2]
+    S = int(np.prod(lead))
+    dev = np.empty(S)
+    _deviation(
+        np.ascontiguousarray(measured, float).reshape(S, n, 2), np.ascontiguousarray(points, float).reshape(S, n, 2),
+        np.ascontiguousarray(z, float).reshape(S, n), np.ascontiguousarray(R, float).reshape(S, 3, 3),
+        np.ascontiguousarray(t, float).reshape(S, 3), float(factor), dev,
+    )  # fmt: skip
+    dev = dev.reshape(lead)
+    with np.errstate(invalid="ignore"):
         return usable & (dev > gate), dev
+
+
+@jit
+def _deviation(meas, pts, z, R, t, factor, out):
+    """:func:`rejected`'s deviation: per scene the largest distance of ``meas`` from the segment
+    ``[near, far]``, each end ``project(zz a - b)`` with ``a = R^T (x, y, 1)``, ``b = R^T t``."""
+    for s in range(meas.shape[0]):
+        worst = 0.0
+        for i in range(meas.shape[1]):
+            x, y = pts[s, i, 0], pts[s, i, 1]
+            a0 = R[s, 0, 0] * x + R[s, 1, 0] * y + R[s, 2, 0]
+            a1 = R[s, 0, 1] * x + R[s, 1, 1] * y + R[s, 2, 1]
+            a2 = R[s, 0, 2] * x + R[s, 1, 2] * y + R[s, 2, 2]
+            b0 = R[s, 0, 0] * t[s, 0] + R[s, 1, 0] * t[s, 1] + R[s, 2, 0] * t[s, 2]
+            b1 = R[s, 0, 1] * t[s, 0] + R[s, 1, 1] * t[s, 1] + R[s, 2, 1] * t[s, 2]
+            b2 = R[s, 0, 2] * t[s, 0] + R[s, 1, 2] * t[s, 1] + R[s, 2, 2] * t[s, 2]
+            zi = z[s, i]
+            q2 = zi * a2 - b2
+            px, py = (zi * a0 - b0) / q2, (zi * a1 - b1) / q2  # the prediction at the estimated depth
+            zn, zf = zi / factor, zi * factor
+            n2, f2 = zn * a2 - b2, zf * a2 - b2
+            nx, ny = ((zn * a0 - b0) / n2, (zn * a1 - b1) / n2) if n2 > 0 else (px, py)
+            fx, fy = ((zf * a0 - b0) / f2, (zf * a1 - b1) / f2) if f2 > 0 else (px, py)
+            dx, dy = fx - nx, fy - ny
+            wx, wy = meas[s, i, 0] - nx, meas[s, i, 1] - ny
+            dd = dx * dx + dy * dy
+            u = (wx * dx + wy * dy) / dd if dd > 0 else 0.0
+            u = min(max(u, 0.0), 1.0)
+            ex, ey = wx - u * dx, wy - u * dy
+            d = math.sqrt(ex * ex + ey * ey)
+            if d > worst or d != d:  # NaN (no depth) propagates, as the NumPy max does
+                worst = d
+                if d != d:
+                    break
+        out[s] = worst

@@ -34,7 +34,7 @@ from ..robot.kinematics import se3_exp
 from ..vision import Camera
 from . import stops
 from .active import AUTO, PAPER_ACTIVE_STEP_MM, resolve_active_step
-from .gate import GATE, predict_points, predicted_span, rejected
+from .gate import GATE, predict_points, rejected
 from .guard import Guard, depth_median, feature_error
 from .movers import IdealMover, MotionRefused, Mover, matrix_mover
 from .scene import RectangleTarget, pose_error_mm_deg
@@ -226,8 +226,7 @@ def run_loop(
         if gate is None or not usable:
             bad, dev = False, None
         else:
-            span = predicted_span(f.points, z.points, executed[:3, :3], executed[:3, 3])
-            bad, dev = rejected(f_new.points, predicted, usable, gate, span)
+            bad, dev = rejected(f_new.points, f.points, z.points, executed[:3, :3], executed[:3, 3], usable, gate)
         if bad:
             out.observations[-1] = Observation(None, stops.gate_rejected(float(dev), gate), out.observations[-1].min_border_px)
             out.reason = stops.reason(stops.FEATURES_LOST, out.observations[-1].reason)
