@@ -93,3 +93,19 @@ def test_scenes_and_no_depth(scene):
     bad, dev = rejected(stack(meas), stack(pts), z, stack(M.R), stack(M.t), usable, gate=1e-3)
     assert usable.tolist() == [True, False] and bad.tolist() == [False, False]
     assert dev[0] < 1e-12 and np.isnan(dev[1])
+
+
+@pytest.mark.parametrize("index", [8668, 92648])
+def test_the_campaign_trials_a_depth_error_stopped_now_converge(index):
+    """Trials of the default 10^5-trial campaign (arm, paper thresholds) that the one-point gate
+    stopped after the first servo step (docs/control.md: 8668, an axial active step left corner
+    B's depth 22 % short; 92648 stopped the proposed law and 2.5-D VS): both engines now
+    converge, with every law."""
+    from sensiservo.sim import campaign as cp
+    from sensiservo.sim.campaign import engines
+    from sensiservo.sim.campaign.trials import TrialBatch
+
+    cfg = cp.CampaignConfig(trials=100_000).validate()
+    trial = cp.make_trial(cfg, index)
+    for rows in (engines.run_trial(cfg, trial), engines.run_trial_batch(cfg, TrialBatch((trial,)))):
+        assert {r["method"]: r["stop_reason"] for r in rows} == dict.fromkeys(cfg.methods, "converged")
