@@ -236,7 +236,7 @@ class MujocoMover(MatrixMover):
             qd /= over  # the same direction, slower: every joint within its speed limit
         self.max_joint_speed = max(self.max_joint_speed, float(np.max(np.abs(qd) / self.joint_speed_limit)))
         dt = 1.0 / self.rate_hz
-        m, d = w.model, w.data
+        m = w.model
         n = max(1, int(round(dt / m.opt.timestep)))
         q_t = self._q_target if self._q_target is not None else q
         for _ in range(n):
