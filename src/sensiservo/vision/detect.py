@@ -103,6 +103,11 @@ class DetectParams:
     cut_approx_share: float = 0.01
     cut_inner_px: int = 2
     cut_min_solidity: float = 0.9
+    # dark regions at the searched image's own resolution, not half of it (off; on in
+    # ``extract``'s second look when nothing holds, ``PassParams.thin_gap_retry``): a light gap
+    # of 2-3 px between the target and dark clutter is 1-1.5 px at half resolution, where the
+    # blur fills it, so target and clutter are one region whose hull is no quadrilateral
+    full_resolution_regions: bool = False
 
     def __post_init__(self) -> None:
         if self.segments not in _SEGMENTS or self.fallback_segments not in (*_SEGMENTS, None):
@@ -170,7 +175,7 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
     groups = _group_segments(segs, camera, p)
     step = max(p.evidence_step_px * p.evidence_min_step_per_px, noise * p.evidence_min_step_per_noise)
     hough = _hough_candidates(groups, camera, p, min_area, blurred, step, k)
-    contour, cut = _contour_candidates(blurred, p, min_area / k**2, halve=k == 1)
+    contour, cut = _contour_candidates(blurred, p, min_area / k**2, halve=k == 1 and not p.full_resolution_regions)
     for c in contour:
         c.corners_px = c.corners_px * k + 0.5 * (k - 1)
     for q in cut:

@@ -194,7 +194,10 @@ class ExtractParams:
 
 @functools.lru_cache(maxsize=8)
 def _thin_gap(p: ExtractParams) -> ExtractParams:
-    return ExtractParams(p.detect, dataclasses.replace(p.refine, thin_gap_contrast=True), p.identity, p.track, p.passes)
+    # the dark regions at full resolution too (``DetectParams.full_resolution_regions``): the
+    # thin gap that the refinement must see is also what separates the target's region from
+    # the clutter's
+    return ExtractParams(dataclasses.replace(p.detect, full_resolution_regions=True), dataclasses.replace(p.refine, thin_gap_contrast=True), p.identity, p.track, p.passes)
 
 
 @functools.lru_cache(maxsize=32)
