@@ -133,6 +133,10 @@ class CutRegion:
 
     area_px: float
     mean_gray: float
+    # its outline (``DetectParams.cut_approx_share``) is convex, as a quadrilateral cut by the
+    # image border is (the intersection of two convex figures); a dark background round a
+    # light disc or board is not (``IdentityParams.cut_off_convex``)
+    convex: bool = True
 
 
 @dataclass
@@ -465,7 +469,7 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float, h
                     m &= mask  # the region's own pixels: holes (a light board inside it) are not
                     n_px = float(f * f * cv2.countNonZero(m))
                     if n_px / hull_area > p.cut_min_solidity:
-                        cut.append(CutRegion(n_px, float(cv2.mean(small, m)[0])))
+                        cut.append(CutRegion(n_px, float(cv2.mean(small, m)[0]), bool(cv2.isContourConvex(a.reshape(-1, 1, 2).astype(np.int32)))))
                 continue
             if approx is None or len(approx) != 4:
                 continue

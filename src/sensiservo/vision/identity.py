@@ -86,6 +86,11 @@ class IdentityParams:
     # candidate's size is as likely background (mire-2's black cloth across the top, 1.05 x
     # the square) as a cut-off target, and the candidate has 4 supported edges of its own
     partial_area_ratio: float = 1.5
+    # ... and only a convex region (``CutRegion.convex``) may be the target cut off: the target
+    # cut by the border is a convex quadrilateral cut by a rectangle, while a dark background
+    # bounded by a light disc or curved shape is not (False: any region, the rule before
+    # 2026-12-21)
+    cut_off_convex: bool = True
     # Optional shape prior: the target's width / height (e.g. 0.3275 / 0.2). A candidate whose
     # aspect ratio as a rectangle in space (``rectangle_shape``: recovered through the camera,
     # whatever the tilt) differs by more than ``aspect_tolerance`` (relative) is rejected --
@@ -277,7 +282,7 @@ def check_cut_off(area_px: float, inside_gray: float, outside_gray: float, cut_r
     if p.partial_dark_frac is None:
         return None
     tol = p.partial_dark_frac * (outside_gray - inside_gray)
-    bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and abs(q.mean_gray - inside_gray) <= tol]
+    bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and abs(q.mean_gray - inside_gray) <= tol and (q.convex or not p.cut_off_convex)]
     if not bigger:
         return None
     msg = (
