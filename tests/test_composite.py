@@ -26,6 +26,7 @@ from sensiservo.eval.metrics import (
     evaluate_markers,
     false_markers,
 )
+from sensiservo.vision.detect import DetectParams, detect
 from sensiservo.vision.extract import ExtractParams, extract
 from sensiservo.vision.markers import MarkerError
 from sensiservo.vision.nominal import nominal_camera
@@ -367,3 +368,45 @@ def test_a_target_in_view_that_fails_a_check_is_not_reported_out_of_view(seed):
     ex = extract(img.gray, nominal_camera(320, 240))
     assert not ex.found and ex.reason.startswith("not_found"), ex.reason
     assert ex.rejection is not None and ex.rejection.kind is Check.BOW, ex.rejection
+
+
+@needs_photos
+def test_full_resolution_regions_separate_the_target_from_clutter_2_to_3_px_beyond():
+    """Light-margin development seed 276: a dark target whose corner comes within 2.6 px of a
+    dark bar. At half resolution the blur fills the gap and the target's dark region takes the
+    bar in; at full resolution (``DetectParams.full_resolution_regions``, the second look's,
+    ``PassParams.thin_gap_full_regions``) its region is nearer the true corners, and the
+    finder returns them within 2 px of the composite's true projection (before: not found)."""
+    img = composite(276, "clutter")
+    assert light_margin_clutter(img) and max(c["gap_px"] for c in img.params["clutter"]) <= 3.0
+    cam = nominal_camera(320, 240)
+
+    def nearest_region(full: bool) -> float:
+        found = detect(img.gray, cam, DetectParams(full_resolution_regions=full))
+        return min(cyclic_corner_error(c.corners_px, img.corners_px).max() for c in found.candidates if c.source == "contour")
+
+    assert nearest_region(True) < nearest_region(False)
+    ex = extract(img.gray, cam)
+    assert ex.found and ex.diagnostics.get("thin_gap_retry"), ex.reason
+    assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
+    assert not extract(img.gray, cam, params=ExtractParams(thin_gap_full_regions=False)).found
+
+
+@needs_photos
+def test_a_dark_background_round_a_light_disc_is_no_cut_off_target():
+    """Light-margin development seed 211: the target is wholly in view (its corners
+    ``BORDER_MARGIN_PX`` inside) and a dark background, larger and as dark, touches the border
+    round a light disc: its outline is not convex, so it cannot be a quadrilateral cut by the
+    image border (``CutRegion.convex``). The finder returns the target within 2 px; with the
+    rule of any region (``IdentityParams.cut_off_convex=False``) it refused the frame as
+    partly out of view."""
+    img = composite(211, "clutter")
+    c = img.corners_px
+    assert light_margin_clutter(img)
+    assert np.all(c >= BORDER_MARGIN_PX) and np.all(c <= np.array([320, 240]) - 1 - BORDER_MARGIN_PX)
+    cam = nominal_camera(320, 240)
+    ex = extract(img.gray, cam)
+    assert ex.found, ex.reason
+    assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
+    before = extract(img.gray, cam, params=ExtractParams(cut_off_convex=False))
+    assert not before.found and before.rejection is not None and before.rejection.kind is Check.CUT_OFF, before.reason

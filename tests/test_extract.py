@@ -13,6 +13,7 @@ from sensiservo.features.geometry import line_difference
 from sensiservo.sim import Envelope, RectangleTarget, offset_pose
 from sensiservo.sim.render import RenderSettings, render
 from sensiservo.vision import Camera
+from sensiservo.vision.detect import detect
 from sensiservo.vision.extract import (
     ExtractParams,
     Extraction,
@@ -22,6 +23,7 @@ from sensiservo.vision.extract import (
     extract,
     to_json_dict,
 )
+from sensiservo.vision.nominal import nominal_camera
 
 CAM = Camera.Example()
 TARGET = RectangleTarget()
@@ -297,3 +299,21 @@ def test_camera_from_dict_and_toml(tmp_path):
     q.write_text('fx = 1500\ndistortion = [0, 0, 0, "a"]\n')
     with pytest.raises(ValueError, match="distortion"):
         Camera.from_toml(q)
+
+
+def test_cut_regions_are_convex_only_where_a_quadrilateral_is_cut_by_the_border():
+    """``CutRegion.convex`` against the drawn geometry: a dark quadrilateral reaching past the
+    image border is convex in view (two convex figures intersect in one); a dark background
+    beyond a light disc that bulges into it is not (and so is no cut-off target,
+    ``IdentityParams.cut_off_convex``)."""
+    cam = nominal_camera(320, 240)
+    quad = np.full((240, 320), 200, np.uint8)
+    cv2.fillPoly(quad, [np.array([[200, 60], [360, 90], [340, 200], [180, 170]], np.int32)], 30)
+    disc = np.full((240, 320), 200, np.uint8)
+    disc[:, 200:] = 30
+    cv2.circle(disc, (100, 120), 110, 200, -1)  # bulging 10 px into it (a deeper bite fails the solidity)
+    for img, convex in ((quad, True), (disc, False)):
+        img = cv2.GaussianBlur(img, (0, 0), 1.0)
+        cut = detect(img, cam, ExtractParams().detect).cut_regions
+        assert cut, "the dark region at the border is a cut region"
+        assert all(q.convex is convex for q in cut), [(q.area_px, q.convex) for q in cut]

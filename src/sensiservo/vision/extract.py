@@ -94,6 +94,10 @@ class PassParams:
     # chosen on the development split: docs/vision.md, "Single frames where all four sides
     # border a light background"; the rule on every frame found more there but lost on mire-2)
     thin_gap_retry: bool = True
+    # ... with the dark regions at full resolution too (``DetectParams.full_resolution_regions``):
+    # the thin gap that the refinement must see is also what separates the target's region from
+    # the clutter's (2026-12-21, task 25c, chosen on the development split)
+    thin_gap_full_regions: bool = True
 
     def __post_init__(self) -> None:
         if self.coarse_step_px <= 0 or self.coarse_reach_px <= 0 or self.coarse_reach_per_scale_px < 0:
@@ -194,10 +198,8 @@ class ExtractParams:
 
 @functools.lru_cache(maxsize=8)
 def _thin_gap(p: ExtractParams) -> ExtractParams:
-    # the dark regions at full resolution too (``DetectParams.full_resolution_regions``): the
-    # thin gap that the refinement must see is also what separates the target's region from
-    # the clutter's
-    return ExtractParams(dataclasses.replace(p.detect, full_resolution_regions=True), dataclasses.replace(p.refine, thin_gap_contrast=True), p.identity, p.track, p.passes)
+    dp = dataclasses.replace(p.detect, full_resolution_regions=True) if p.passes.thin_gap_full_regions else p.detect
+    return ExtractParams(dp, dataclasses.replace(p.refine, thin_gap_contrast=True), p.identity, p.track, p.passes)
 
 
 @functools.lru_cache(maxsize=32)
