@@ -173,11 +173,13 @@ class ExtractParams:
 
     def preset_params(self, name: str) -> ExtractParams:
         """The whole parameter set of a second look: ``"thin_gap"``, this one with
-        ``RefineParams.thin_gap_contrast`` (:func:`extract` when nothing held,
+        ``RefineParams.thin_gap_contrast`` and (``PassParams.thin_gap_full_regions``)
+        ``DetectParams.full_resolution_regions`` (:func:`extract` when nothing held,
         ``PassParams.thin_gap_retry``).
 
-        >>> ExtractParams().preset_params("thin_gap").refine.thin_gap_contrast
-        True
+        >>> t = ExtractParams().preset_params("thin_gap")
+        >>> t.refine.thin_gap_contrast, t.detect.full_resolution_regions
+        (True, True)
         """
         if name != "thin_gap":
             raise ValueError(f"ExtractParams.preset_params: unknown preset {name!r}; choose from thin_gap")
