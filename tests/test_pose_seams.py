@@ -106,7 +106,7 @@ def test_a_redefined_observe_or_update_is_the_one_called():
 
 def test_pose_matrix_takes_one_pose_and_nothing_else():
     T = SE3.Trans(0.1, 0.2, 0.3) * SE3.Ry(0.4)
-    assert pose_matrix(T) is T.A or np.array_equal(pose_matrix(T), T.A)
+    np.testing.assert_array_equal(pose_matrix(T), T.A)
     A = T.A.copy()
     assert pose_matrix(A) is A
     for bad in (np.eye(3), [np.eye(4)], SE3([SE3(), SE3.Tx(1)]), np.zeros(6)):

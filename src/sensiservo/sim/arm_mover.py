@@ -119,7 +119,9 @@ class ArmMover(MatrixMover):
                 break
             except PoseCommandError as e:
                 first = first or e
-                M = SE3.Exp(SE3(step, check=False).log(twist=True) * 0.5 ** (k + 1))
+                if twist is None:  # only a refused step needs its twist
+                    twist = M.log(twist=True)
+                M = SE3.Exp(twist * 0.5 ** (k + 1))
         else:
             raise MotionRefused(refused_after_retries(first, self.retries)) from None
         return self.setup.camera_in_target(self.arm.measured_pose).A, cs.executed.A

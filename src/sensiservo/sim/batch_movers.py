@@ -69,8 +69,8 @@ class BatchArmMover:
         self.T_ec_b = np.stack([T_ec if e is None else T_ec @ np.asarray(e.A, float) for e in he])  # believed
         self.T_ec_b_inv = rigid_inverse(self.T_ec_b)
         self.T_bt = np.asarray(self.setup.T_base_target.A, float)
-        self.T_tb = np.linalg.inv(self.T_bt)
-        self.T_ce = np.linalg.inv(T_ec)
+        self.T_tb = rigid_inverse(self.T_bt)
+        self.T_ce = rigid_inverse(T_ec)
         self.max_joint_step_deg, self.T_desired, self.retries = max_joint_step_deg, T_desired, int(retries)
         self.n_scenes = n_scenes
         self.arm: BatchArm | None = None

@@ -135,8 +135,9 @@ def run_loop(
     # models an error in what the *law* is given, not in the sensing
     own = getattr(estimator, "inner", estimator)
     out = LoopResult(converged=False, steps=0, reason=stops.MAX_STEPS)
+    T_d = pose_matrix(T_desired)
     if desired is None:
-        obs_d = observe(target, pose_matrix(T_desired))
+        obs_d = observe(target, T_d)
         if obs_d.features is None:
             out.reason = stops.at_desired_pose(obs_d.reason)
             return out
@@ -154,7 +155,7 @@ def run_loop(
     state = getattr(mover, "state", None)
     if state is not None:
         out.mover_states.append(state())
-    watch = None if guard is None else guard.watch(np.array([max(np.linalg.norm(T[:3, 3]), np.linalg.norm(pose_matrix(T_desired)[:3, 3]))]))
+    watch = None if guard is None else guard.watch(np.array([max(np.linalg.norm(T[:3, 3]), np.linalg.norm(T_d[:3, 3]))]))
     scene = np.zeros(1, dtype=int)
 
     def sense(T: np.ndarray, hint=None) -> FeatureSet | None:

@@ -190,18 +190,19 @@ class MujocoMover(MatrixMover):
         try:
             if self.mode == "step":
                 self._step(F0, step)
-            elif self._active_pending:  # the active step: a displacement, made in one second
-                tw = SE3(step, check=False).log(twist=True)
-                for _ in range(max(1, int(round(self.rate_hz)))):
-                    self._frame(tw, delay=False)
-            else:
-                self._frame(SE3(step, check=False).log(twist=True))
+            else:  # the twist the loop commanded (the step's logarithm when not given)
+                tw = twist if twist is not None else SE3(step, check=False).log(twist=True)
+                if self._active_pending:  # the active step: a displacement, made in one second
+                    for _ in range(max(1, int(round(self.rate_hz)))):
+                        self._frame(tw, delay=False)
+                else:
+                    self._frame(tw)
             self._active_pending = False
         finally:
             self.physics_s.append(time.perf_counter() - t0)
         F1 = w.body_pose()
         Tb = self.T_fb.A
-        executed = np.linalg.inv(Tb) @ np.linalg.inv(F0) @ F1 @ Tb
+        executed = rigid_inverse(F0 @ Tb) @ F1 @ Tb
         return w.camera_pose().A, executed
 
     def _step(self, F0: np.ndarray, step: np.ndarray) -> None:
