@@ -4,13 +4,14 @@ with dark clutter nearby (issue 25's target: >= 95 % within 2 px), per split.
 - synthetic: ``eval.composite``'s ``clutter`` condition, the images whose every clutter region
   leaves >= ``eval.metrics.LIGHT_MARGIN_PX`` (2 px) of the light card between it and the side
   (``eval.metrics.light_margin_clutter``, from the drawn parameters); development seeds
-  0-999 (where the finder is tuned), validation seeds 1000-1999 (reported, never tuned on);
+  0-999 and 2000-4999 (where the finder is tuned; 2000-4999 added on 2026-12-24, for more
+  failures to learn from), validation seeds 1000-1999 (reported, never tuned on);
 - mire-2 (``--mire2``): the clutter frames (``eval.mire2.frame_class``) whose every side is
   clear at ``--near-px`` outside (``frame_class`` at that distance: a light band) while
   something as dark lies within 4 px: frames 1-250 development, 251-501 validation; corners
   against the dot reference ``tests/data/mire2_corners.json``.
 
-    PYTHONPATH=src python scripts/vision_light_margin.py [--n 1000] [--mire2] [--near-px 2]
+    PYTHONPATH=src python scripts/vision_light_margin.py [--split development|validation] [--first-development] [--mire2] [--near-px 2]
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ from sensiservo.vision.nominal import nominal_camera
 
 REF = Path(__file__).resolve().parents[1] / "tests" / "data" / "mire2_corners.json"
 WITHIN_PX = 2.0
+# the seeds of each split (of the ``clutter`` condition; those with a light margin are used)
+SPLITS = {"development": (*range(0, 1000), *range(2000, 5000)), "validation": tuple(range(1000, 2000))}
+FIRST_DEVELOPMENT = range(0, 1000)  # the development split until 2026-12-23
 
 
 def _line(st: Stats) -> str:
@@ -39,7 +43,7 @@ def _line(st: Stats) -> str:
             f"not found: {nf}; corner error median {med:.3f} / p90 {p90:.3f} / max {mx:.3f} px")
 
 
-def light_margin_seeds(seeds: range) -> tuple[list[int], list[int]]:
+def light_margin_seeds(seeds) -> tuple[list[int], list[int]]:
     """The seeds of ``seeds`` whose ``clutter`` composite has a light margin on every side
     (``light_margin_clutter``), and those whose composite cannot be drawn (``composite``
     refuses a pose whose card reaches behind the camera)."""
@@ -55,24 +59,33 @@ def light_margin_seeds(seeds: range) -> tuple[list[int], list[int]]:
     return keep, bad
 
 
+def _ranges(seeds) -> str:
+    """``0-999, 2000-4999``: the runs of consecutive seeds."""
+    seeds = sorted(seeds)
+    cut = [k for k in range(1, len(seeds)) if seeds[k] != seeds[k - 1] + 1]
+    runs = zip([0, *cut], [*cut, len(seeds)])
+    return ", ".join(f"{seeds[i]}-{seeds[j - 1]}" for i, j in runs)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--n", type=int, default=1000, help="seeds per split (development 0..n-1, validation n..2n-1; 0: none)")
-    ap.add_argument("--split", choices=("development", "validation"), help="only this split")
+    ap.add_argument("--split", choices=tuple(SPLITS), help="only this split")
+    ap.add_argument("--first-development", action="store_true", help="development: only seeds 0-999 (the split until 2026-12-23)")
+    ap.add_argument("--no-synthetic", action="store_true", help="only mire-2 (with --mire2)")
     ap.add_argument("--mire2", action="store_true", help="also mire-2's frames of that description")
     ap.add_argument("--near-px", type=float, default=2.0, help="mire-2: the light band's width judged at this distance")
     ap.add_argument("--examples", type=int, default=12)
     a = ap.parse_args()
     if not photos_available():
         raise SystemExit(str(PhotosMissing("the background photographs are missing: apt-get install visp-images-data")))
-    splits = {"development": range(0, a.n), "validation": range(a.n, 2 * a.n)}
+    splits = dict(SPLITS, development=FIRST_DEVELOPMENT) if a.first_development else SPLITS
     for name, seeds in splits.items():
-        if a.n == 0 or (a.split and name != a.split):
+        if a.no_synthetic or (a.split and name != a.split):
             continue
         keep, bad = light_margin_seeds(seeds)
         if bad:
             print(f"  ({len(bad)} seeds of {name} give no composite: {bad[: a.examples]})")
-        st = evaluate_finder("clutter", keep, label=f"synthetic {name} (clutter, light margin >= {LIGHT_MARGIN_PX:g} px, seeds {seeds.start}-{seeds.stop - 1})")
+        st = evaluate_finder("clutter", keep, label=f"synthetic {name} (clutter, light margin >= {LIGHT_MARGIN_PX:g} px, seeds {_ranges(seeds)})")
         print(_line(st))
         over = [s for s, e in zip(st.seeds["found"], st.errors) if e.max() > WITHIN_PX]
         print(f"  beyond {WITHIN_PX:g} px: seeds {(over + st.seeds['wrong'] + [s for k in st.not_found() for s in st.seeds[k]])[: a.examples]}")

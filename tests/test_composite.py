@@ -339,13 +339,15 @@ FLOOR = {  # measured on these seeds (finder of 2026-12-17, evening: isolated 76
 
 
 @needs_photos
-@pytest.mark.parametrize("seed", [304, 328, 573, 672])
+@pytest.mark.parametrize("seed", [304, 328])
 def test_thin_gap_contrast_finds_a_pale_target_with_clutter_2_to_3_px_beyond(seed):
     """Light-margin development seeds (scripts/vision_light_margin.py: dark clutter 2-3 px
     beyond 1-3 sides) whose target the finder missed (its side's blurred gap short of the local
     contrast, or the light-strip test taking the gap for a strip): the second look with
     ``RefineParams.thin_gap_contrast`` finds it, the corners within 2 px of the composite's
-    true projection; without the second look it is not found."""
+    true projection; without the second look it is not found. (Seeds 573 and 672, here until
+    2026-12-24, are now found by the first look: the gap's far step counts towards the side's
+    support, tests/test_thin_gap.py.)"""
     img = composite(seed, "clutter")
     assert light_margin_clutter(img) and max(c["gap_px"] for c in img.params["clutter"]) <= 3.0
     cam = nominal_camera(320, 240)
@@ -376,7 +378,7 @@ def test_full_resolution_regions_separate_the_target_from_clutter_2_to_3_px_beyo
     dark bar. At half resolution the blur fills the gap and the target's dark region takes the
     bar in; at full resolution (``DetectParams.full_resolution_regions``, the second look's,
     ``PassParams.thin_gap_full_regions``) its region is nearer the true corners, and the
-    finder returns them within 2 px of the composite's true projection (before: not found)."""
+    finder returns them within 2 px of the composite's true projection (without them: not found)."""
     img = composite(276, "clutter")
     assert light_margin_clutter(img) and max(c["gap_px"] for c in img.params["clutter"]) <= 3.0
     cam = nominal_camera(320, 240)
@@ -389,7 +391,9 @@ def test_full_resolution_regions_separate_the_target_from_clutter_2_to_3_px_beyo
     ex = extract(img.gray, cam)
     assert ex.found and ex.diagnostics.get("thin_gap_retry"), ex.reason
     assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
-    assert not extract(img.gray, cam, params=ExtractParams(thin_gap_full_regions=False)).found
+    # without them the target is not found (since 2026-12-24 another quadrilateral is, far off)
+    other = extract(img.gray, cam, params=ExtractParams(thin_gap_full_regions=False))
+    assert not (other.found and cyclic_corner_error(other.corners_px, img.corners_px).max() <= 2.0)
 
 
 @needs_photos

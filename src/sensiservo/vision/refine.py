@@ -146,6 +146,15 @@ class RefineParams:
     # from it out to the side (``_inner_step``): a quadrilateral whose side is the far edge of
     # a light strip (a box's margin round the target) shows the target's own edge there
     max_strip_share: float | None = 0.15
+    # With ``edge_model`` "either": the line through a side's rising steps (the target's own
+    # edge) starts every pass's fit, not only the first pass's RANSAC one, so that the far
+    # (falling) step of a thin light gap to dark clutter does not pull the line outward
+    rising_first_every_pass: bool = True
+    # None, or ``(lo, hi)`` px: a side's falling steps off its line, ``lo``-``hi`` px outside
+    # it and within ``gap_spread_px`` of their median (the far step of one thin light gap, dark
+    # clutter beyond), count towards its support (``_gap_points``)
+    gap_support_px: tuple[float, float] | None = (1.5, 5.0)
+    gap_spread_px: float = 1.0
 
     def __post_init__(self) -> None:
         if self.edge_model not in ("rising", "either"):
@@ -253,13 +262,13 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             if len(epts) < least_points:
                 return _failed(Check.EDGE_POINTS, len(epts), least_points, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
             first, n0, c0 = it == 0 and ransac, normals[j], offsets[j]
-            rise = sgn[good] > 0 if first and p.edge_model == "either" else None
+            rise = sgn[good] > 0 if p.edge_model == "either" and (first or p.rising_first_every_pass) else None
             if rise is not None and not rise.all() and rise.sum() >= least_points:
                 # the line through the rising steps first (the target's own edge), then all
                 # points from it: falling steps off it (the far side of a thin light gap to
                 # darker clutter, where the gap's own step is too weak) are outliers, whichever
                 # half of the side they hold
-                start = _robust_line(epts[rise], n0, c0, f, first=True, gate_px=p.ransac_gate_px)
+                start = _robust_line(epts[rise], n0, c0, f, first=first, gate_px=p.ransac_gate_px if first else p.gate_px)
                 if start is not None:
                     first, n0, c0 = False, start[0], start[1]
             fit = _robust_line(epts, n0, c0, f, first=first, gate_px=p.ransac_gate_px if first else p.gate_px)
@@ -267,7 +276,7 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
                 return _failed(Check.LINE_FIT, np.nan, np.nan, f"edge {j}: line fit failed")
             n1, c1, inl, res_px = fit
             new_n[j], new_c[j] = n1, c1
-            support[j] = inl.sum() / len(s)
+            support[j] = (inl.sum() + _gap_points(sgn[good], inl, res_px, p).sum()) / len(s)
             contrast[j] = _median(con[good])
             lv_in[j], lv_out[j] = _median(lvl[0][good]), _median(lvl[1][good])
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
@@ -304,6 +313,21 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
         or check_strip(gray_f, uv_c, p, level_in, level_out)
     )
     return r if why is None else r.reject(why)
+
+
+def _gap_points(sgn: np.ndarray, inl: np.ndarray, res_px: np.ndarray, p: RefineParams) -> np.ndarray:
+    """Which of a side's edge points (their step's sign ``sgn``, whether they are ``inl``iers
+    of its line, their residual ``res_px``, px outward) are the far step of a thin light gap
+    beyond it (``RefineParams.gap_support_px``): falling steps off the line, ``lo``-``hi`` px
+    outside it, within ``gap_spread_px`` of their median offset (one gap, parallel to the side).
+    Dark clutter a thin light gap away hides the side's own (weak, blurred) rise there."""
+    if p.gap_support_px is None or p.edge_model != "either":
+        return np.zeros(len(sgn), dtype=bool)
+    lo, hi = p.gap_support_px
+    gap = (sgn < 0) & ~inl & (res_px >= lo) & (res_px <= hi)
+    if gap.sum() == 0:
+        return gap
+    return gap & (np.abs(res_px - np.median(res_px[gap])) <= p.gap_spread_px)
 
 
 def check_convex(uv_c: np.ndarray, p: RefineParams) -> Rejection | None:
@@ -444,7 +468,7 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
         t = (b - a) / np.linalg.norm(b - a)
         nin = np.array([-t[1], t[0]])  # inward for a clockwise quad (y down)
         extent = float(np.max((c - a) @ nin))
-        lo, hi = 4.0, 0.45 * extent  # the profiles end 4 px inside the side: its own step is no strip
+        lo, hi = 4.0, _STRIP_DEPTH_SHARE * extent  # the profiles end 4 px inside the side: its own step is no strip
         if hi <= lo + 2:
             continue
         mid = 0.5 * (lo + hi)
@@ -459,6 +483,10 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
         way = (pts[:, None, :] + (fr[None, :, None] * depth[:, None, None]) * nin).astype(np.float32).reshape(1, -1, 2)
         lv_way = cv2.remap(gray_f, way[..., 0], way[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(n, 3)
         ok &= (depth > 2 * R) & np.all(lv_way > 0.5 * (lv_lo + lv_hi)[:, None], axis=1)
+        # ... and lies within 45 % of the quadrilateral's extent *at that profile*: where the
+        # opposite side converges on this one (a steep view, a wedge) the profile runs out of
+        # the quadrilateral, across its far side and onto whatever lies beyond it
+        ok &= depth <= _STRIP_DEPTH_SHARE * _inner_reach(c, j, pts, nin)
         if np.isfinite(level_in) and np.isfinite(level_out):
             third = max(level_out - level_in, 0.0) / 3.0
             ok &= ~(((lv_hi - lv_lo) < third) & (lv_hi < level_in + third))  # a shadow's edge: a small step between two dark levels
@@ -482,6 +510,25 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
         if share > best[1]:
             best = (j, share, mid - float(np.polyval(fit, 0.5)))
     return best
+
+
+_STRIP_DEPTH_SHARE = 0.45  # how deep inside a quadrilateral ``_inner_step`` looks (share of its extent)
+
+
+def _inner_reach(c: np.ndarray, j: int, pts: np.ndarray, nin: np.ndarray) -> np.ndarray:
+    """How far (px) the quadrilateral ``c`` (clockwise, convex) reaches from each point ``pts``
+    of its side ``j`` along the inward normal ``nin``: the distance to its boundary there."""
+    reach = np.full(len(pts), np.inf)
+    for k in range(4):
+        if k == j:
+            continue
+        a, b = c[k], c[(k + 1) % 4]
+        t = (b - a) / np.linalg.norm(b - a)
+        nk = np.array([-t[1], t[0]])  # side k's inward normal
+        toward = float(nk @ nin)
+        if toward < 0:  # the ray leaves through side k: nk . (p + d nin - a) = 0
+            reach = np.minimum(reach, ((pts - a) @ nk) / -toward)
+    return reach
 
 
 def _side_profiles(camera: Camera, a: np.ndarray, b: np.ndarray, n: np.ndarray, step: float, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

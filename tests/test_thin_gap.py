@@ -1,0 +1,140 @@
+"""A side bordered by a thin light gap and then dark clutter (issue 25, the light-margin set):
+the refinement against drawn geometry, the light-strip test's reach against a ray march, and
+development seeds of the light-margin split (scripts/vision_light_margin.py) that the finder
+missed before 2026-12-24.
+
+The drawn images are made here (a supersampled polygon fill, then blur and noise), not by
+``eval.composite``: their truth is the polygon drawn."""
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+
+from sensiservo.eval.composite import composite, photos_available
+from sensiservo.eval.metrics import cyclic_corner_error, light_margin_clutter
+from sensiservo.vision.extract import ExtractParams, extract
+from sensiservo.vision.nominal import nominal_camera
+from sensiservo.vision.refine import _gap_points, _inner_reach, RefineParams, check_strip, refine
+
+CAM = nominal_camera(320, 240)
+QUAD = np.array([[80.0, 60.0], [240.0, 70.0], [235.0, 180.0], [75.0, 170.0]])  # clockwise (y down)
+_S = 8  # supersampling of the drawn images
+
+
+def _fill(big: np.ndarray, poly: np.ndarray, level: float) -> None:
+    # pixel i of the image is the mean of supersampled pixels S i .. S i + S - 1: centre (S - 1) / 2
+    cv2.fillPoly(big, [np.round((poly * _S + (_S - 1) / 2) * 16).astype(np.int32)], float(level), lineType=cv2.LINE_8, shift=4)
+
+
+def _outward(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    t = (b - a) / np.linalg.norm(b - a)
+    return np.array([t[1], -t[0]])  # outward of a clockwise quadrilateral, y down
+
+
+def _drawn(gap_px: float | None, blur_px: float, contrast: float = 30.0, cover=(0.2, 0.8), seed: int = 0) -> np.ndarray:
+    """A pale target (``contrast`` grey below a 200 card) and, ``gap_px`` beyond its side BC
+    along ``cover`` of it, a dark bar (grey 60, 10 px wide); blurred by ``blur_px``, noise 1 grey."""
+    big = np.full((240 * _S, 320 * _S), 200.0, np.float32)
+    _fill(big, QUAD, 200.0 - contrast)
+    if gap_px is not None:
+        b, c = QUAD[1], QUAD[2]
+        n = _outward(b, c)
+        p0, p1 = b + cover[0] * (c - b), b + cover[1] * (c - b)
+        _fill(big, np.array([p0 + gap_px * n, p1 + gap_px * n, p1 + (gap_px + 10) * n, p0 + (gap_px + 10) * n]), 60.0)
+    g = cv2.resize(big, (320, 240), interpolation=cv2.INTER_AREA)
+    g = cv2.GaussianBlur(g, (0, 0), blur_px) + np.random.default_rng(seed).normal(0.0, 1.0, g.shape)
+    return np.clip(np.round(g), 0, 255).astype(np.float32)
+
+
+@pytest.mark.parametrize("gap_px", [2.0, 2.5, 3.0])
+@pytest.mark.parametrize("blur_px", [0.8, 1.2])
+def test_the_far_step_of_a_thin_gap_supports_the_side_and_stays_off_its_line(gap_px, blur_px):
+    """Dark clutter 2-3 px beyond 60 % of a pale target's side: the profiles there take the
+    gap's far (falling) step. With ``gap_support_px`` they count towards the side's support,
+    and the line stays on the target's own edge (the corners within 0.3 px of the drawn ones);
+    without it the side fails its support."""
+    g = _drawn(gap_px, blur_px)
+    full = ExtractParams().preset("full")
+    r = refine(g, CAM, QUAD, full, ransac=False)
+    assert r.ok, r.why
+    assert np.abs(CAM.project(r.corners_xy) - QUAD).max() < 0.3
+    bare = refine(g, CAM, QUAD, dataclasses.replace(full, gap_support_px=None), ransac=False)
+    assert not bare.ok and bare.support[1] < full.min_support
+
+
+def test_no_gap_support_without_a_gap():
+    """The same target with nothing beyond its sides: no falling step anywhere, so no profile
+    counts as a gap's (the supports are those of the plain model)."""
+    g = _drawn(None, 1.0)
+    full = ExtractParams().preset("full")
+    r = refine(g, CAM, QUAD, full, ransac=False)
+    bare = refine(g, CAM, QUAD, dataclasses.replace(full, gap_support_px=None), ransac=False)
+    assert r.ok and bare.ok
+    np.testing.assert_array_equal(r.support, bare.support)
+
+
+def test_gap_points_are_one_parallel_gap_of_falling_steps():
+    p = RefineParams()
+    sgn = np.array([1, 1, -1, -1, -1, -1, 1, -1], np.float32)
+    inl = np.array([True, True, False, False, False, False, True, True])
+    res = np.array([0.1, -0.2, 2.6, 2.9, 2.4, 4.9, 3.0, 0.2])
+    # the rising point at 3 px (index 6) is no far step; the falling inlier (7) is the line's;
+    # 4.9 px (5) is within (1.5, 5) but 2.3 px from the gap's median offset 2.75
+    np.testing.assert_array_equal(_gap_points(sgn, inl, res, p), [False, False, True, True, True, False, False, False])
+    assert not _gap_points(sgn, inl, res, dataclasses.replace(p, gap_support_px=None)).any()
+    assert not _gap_points(sgn, inl, res, dataclasses.replace(p, edge_model="rising")).any()
+
+
+def test_inner_reach_against_a_ray_march():
+    """``_inner_reach``: the distance from points of a side along its inward normal to the
+    quadrilateral's boundary, against stepping along the ray with cv2.pointPolygonTest."""
+    wedge = np.array([[20.0, 20.0], [300.0, 60.0], [300.0, 90.0], [20.0, 200.0]])  # a steep wedge, clockwise
+    poly = wedge.astype(np.float32).reshape(-1, 1, 2)
+    for j in range(4):
+        a, b = wedge[j], wedge[(j + 1) % 4]
+        nin = -_outward(a, b)
+        pts = a + np.linspace(0.1, 0.9, 9)[:, None] * (b - a)
+        got = _inner_reach(wedge, j, pts, nin)
+        for p, d in zip(pts, got):
+            steps = np.arange(0.01, 400.0, 0.01)
+            inside = [cv2.pointPolygonTest(poly, (float(x), float(y)), False) >= 0 for x, y in p + steps[:, None] * nin]
+            march = steps[np.argmin(inside)] if not all(inside) else np.inf
+            assert d == pytest.approx(march, abs=0.02)
+
+
+@pytest.mark.parametrize("gap_px", [3.0, 5.0, 8.0])
+def test_the_strip_test_looks_only_inside_the_quadrilateral(gap_px):
+    """A wedge-shaped pale target whose far side CD converges on its long sides, a dark bar
+    ``gap_px`` beyond CD: the light-strip test (``check_strip``) looks 45 % of the extent
+    inside each side, but only as far as the quadrilateral reaches at each profile, so the bar
+    beyond the far side (dark, then the light card, then the target) is no strip's inner
+    edge. (Without the reach, the profiles near C and D cross CD and 21-25 % of a side shows
+    the bar's edge, 100-160 px "inside": rejected.)"""
+    wedge = np.array([[40.0, 40.0], [280.0, 40.0], [280.0, 70.0], [40.0, 200.0]])
+    big = np.full((240 * _S, 320 * _S), 200.0, np.float32)
+    _fill(big, wedge, 170.0)
+    c, d = wedge[2], wedge[3]
+    n = _outward(c, d)
+    _fill(big, np.array([c + gap_px * n, d + gap_px * n, d + (gap_px + 10) * n, c + (gap_px + 10) * n]), 60.0)
+    g = cv2.GaussianBlur(cv2.resize(big, (320, 240), interpolation=cv2.INTER_AREA), (0, 0), 1.0)
+    assert check_strip(g, wedge, ExtractParams().preset("full"), 170.0, 200.0) is None
+
+
+pytestmark_photos = pytest.mark.skipif(not photos_available(), reason="visp-images-data photographs missing")
+
+
+@pytestmark_photos
+@pytest.mark.parametrize("seed", [2761, 3219, 4784])
+def test_light_margin_development_seeds_found_within_2_px(seed):
+    """Development seeds (2000-4999) of the light-margin split whose side the finder put on the
+    gap's far step before 2026-12-24 (3.6-4.8 px off): now within 2 px of the composite's true
+    projection; with the plain fit of before (no gap support, the rising steps first only in
+    the RANSAC pass) beyond 2 px."""
+    img = composite(seed, "clutter")
+    assert light_margin_clutter(img)
+    ex = extract(img.gray, CAM)
+    assert ex.found and cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0, ex.reason
+    old = extract(img.gray, CAM, params=ExtractParams(gap_support_px=None, rising_first_every_pass=False))
+    assert not (old.found and cyclic_corner_error(old.corners_px, img.corners_px).max() <= 2.0)
