@@ -16,7 +16,10 @@ from sensiservo.eval.composite import composite, photos_available
 from sensiservo.eval.metrics import cyclic_corner_error, light_margin_clutter
 from sensiservo.vision.extract import ExtractParams, extract
 from sensiservo.vision.nominal import nominal_camera
-from sensiservo.vision.refine import _gap_points, _inner_reach, RefineParams, check_strip, refine
+from sensiservo.vision import refine as refine_module
+from sensiservo.vision.identity import IdentityParams, check_darkness
+from sensiservo.vision.refine import RefineParams, _gap_points, _inner_reach, check_strip, refine
+from sensiservo.vision.rejection import Check
 
 CAM = nominal_camera(320, 240)
 QUAD = np.array([[80.0, 60.0], [240.0, 70.0], [235.0, 180.0], [75.0, 170.0]])  # clockwise (y down)
@@ -33,13 +36,14 @@ def _outward(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([t[1], -t[0]])  # outward of a clockwise quadrilateral, y down
 
 
-def _drawn(gap_px: float | None, blur_px: float, contrast: float = 30.0, cover=(0.2, 0.8), seed: int = 0) -> np.ndarray:
-    """A pale target (``contrast`` grey below a 200 card) and, ``gap_px`` beyond its side BC
-    along ``cover`` of it, a dark bar (grey 60, 10 px wide); blurred by ``blur_px``, noise 1 grey."""
+def _drawn(gap_px: float | None, blur_px: float, contrast: float = 30.0, cover=(0.2, 0.8), seed: int = 0, sides=(1,)) -> np.ndarray:
+    """A pale target (``contrast`` grey below a 200 card) and, ``gap_px`` beyond each of its
+    ``sides`` (1: BC) along ``cover`` of it, a dark bar (grey 60, 10 px wide); blurred by
+    ``blur_px``, noise 1 grey."""
     big = np.full((240 * _S, 320 * _S), 200.0, np.float32)
     _fill(big, QUAD, 200.0 - contrast)
-    if gap_px is not None:
-        b, c = QUAD[1], QUAD[2]
+    for j in sides if gap_px is not None else ():
+        b, c = QUAD[j], QUAD[(j + 1) % 4]
         n = _outward(b, c)
         p0, p1 = b + cover[0] * (c - b), b + cover[1] * (c - b)
         _fill(big, np.array([p0 + gap_px * n, p1 + gap_px * n, p1 + (gap_px + 10) * n, p0 + (gap_px + 10) * n]), 60.0)
@@ -122,6 +126,48 @@ def test_the_strip_test_looks_only_inside_the_quadrilateral(gap_px):
     assert check_strip(g, wedge, ExtractParams().preset("full"), 170.0, 200.0) is None
 
 
+@pytest.mark.parametrize("gap_px", [2.5, 3.0])
+def test_the_local_outside_level_is_the_card_not_the_clutter(gap_px):
+    """Dark clutter (grey 60) 2.5-3 px beyond 70 % of three sides of a pale target (170 on a 200
+    card): the mean 4-8 px outside is the clutter's, so by it the target is "not dark inside";
+    the level just beyond the rising steps (``RefineParams.local_outside_level``, the second
+    look's) is near the card's, within 10 grey of the drawn 200, and the target passes the darkness check."""
+    g = _drawn(gap_px, 0.8, cover=(0.15, 0.85), sides=(0, 1, 2))
+    second = ExtractParams().preset_params("thin_gap").preset("full")
+    assert second.local_outside_level
+    r = refine(g, CAM, QUAD, second, ransac=False)
+    assert r.ok, r.why
+    assert abs(r.outside_gray - 200.0) < 10.0 and abs(r.inside_gray - 170.0) < 2.0  # (the blurred gap short of the card)
+    assert check_darkness(r.inside_gray, r.outside_gray, IdentityParams()) is None
+    mean = refine(g, CAM, QUAD, dataclasses.replace(second, local_outside_level=False), ransac=False)
+    assert mean.outside_gray < 100.0
+    assert check_darkness(mean.inside_gray, mean.outside_gray, IdentityParams()).kind is Check.DARKNESS
+
+
+@pytest.mark.parametrize("strip_px", [6.5, 7.5])
+def test_a_light_strip_6_to_8_px_wide_is_seen(strip_px, monkeypatch):
+    """The target (170) on a card (200) whose margin beyond side CD is ``strip_px`` wide, then a
+    darker ground (120): the quadrilateral that takes the margin in (its side CD on the card's
+    edge) is the far side of a light strip (``check_strip``), the target itself is not. With
+    the strip test's profiles starting 4 px inside the side, as until 2026-12-24, such a
+    strip was unseen."""
+    c, d = QUAD[2], QUAD[3]
+    n = _outward(c, d)
+    big = np.full((240 * _S, 320 * _S), 200.0, np.float32)
+    beyond = np.array([c + strip_px * n, d + strip_px * n, d + 60 * n, c + 60 * n])
+    _fill(big, beyond + (d - c) * np.array([[-0.5], [0.5], [0.5], [-0.5]]), 120.0)  # the ground, wider than the side
+    _fill(big, QUAD, 170.0)
+    g = cv2.GaussianBlur(cv2.resize(big, (320, 240), interpolation=cv2.INTER_AREA), (0, 0), 1.0)
+    wide = QUAD.copy()
+    wide[2], wide[3] = c + strip_px * n, d + strip_px * n
+    full = ExtractParams().preset("full")
+    why = check_strip(g, wide, full, 170.0, 200.0)
+    assert why is not None and why.kind is Check.STRIP
+    assert check_strip(g, QUAD, full, 170.0, 200.0) is None
+    monkeypatch.setattr(refine_module, "_STRIP_START_PX", 4.0)
+    assert check_strip(g, wide, full, 170.0, 200.0) is None
+
+
 pytestmark_photos = pytest.mark.skipif(not photos_available(), reason="visp-images-data photographs missing")
 
 
@@ -138,3 +184,32 @@ def test_light_margin_development_seeds_found_within_2_px(seed):
     assert ex.found and cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0, ex.reason
     old = extract(img.gray, CAM, params=ExtractParams(gap_support_px=None, rising_first_every_pass=False))
     assert not (old.found and cyclic_corner_error(old.corners_px, img.corners_px).max() <= 2.0)
+
+
+@pytestmark_photos
+@pytest.mark.parametrize("seed", [612, 2183, 3176])
+def test_the_second_look_takes_the_outside_level_beyond_the_edges(seed):
+    """Development seeds whose pale or cluttered target was "not dark inside" by the mean
+    4-8 px outside (clutter past the gap on several sides; the best-ranked candidates then
+    failed the light-strip test, "inconsistent"): the second look with the local outside level
+    (``PassParams.thin_gap_local_outside``) finds the target within 2 px; without it not."""
+    img = composite(seed, "clutter")
+    assert light_margin_clutter(img)
+    ex = extract(img.gray, CAM)
+    assert ex.found and ex.diagnostics.get("thin_gap_retry"), ex.reason
+    assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
+    assert not extract(img.gray, CAM, params=ExtractParams(thin_gap_local_outside=False)).found
+
+
+@pytestmark_photos
+@pytest.mark.parametrize("seed", [2227, 3302])
+def test_a_narrow_light_strip_is_not_taken_into_the_target(seed, monkeypatch):
+    """Development seeds where the quadrilateral took in the card's margin beyond one side
+    (7.8-9.8 px off) while the light-strip test's profiles started 4 px inside its sides: now
+    the target within 2 px."""
+    img = composite(seed, "clutter")
+    ex = extract(img.gray, CAM)
+    assert ex.found and cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0, ex.reason
+    monkeypatch.setattr(refine_module, "_STRIP_START_PX", 4.0)
+    old = extract(img.gray, CAM)
+    assert old.found and cyclic_corner_error(old.corners_px, img.corners_px).max() > 3.0

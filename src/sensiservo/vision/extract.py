@@ -98,6 +98,10 @@ class PassParams:
     # the thin gap that the refinement must see is also what separates the target's region from
     # the clutter's (2026-12-21, task 25c, chosen on the development split)
     thin_gap_full_regions: bool = True
+    # ... and the outside level just beyond the edges (``RefineParams.local_outside_level``):
+    # clutter past a thin gap on 2-3 sides makes a pale target "not dark inside" by the mean
+    # 4-8 px out (2026-12-24, chosen on the development split)
+    thin_gap_local_outside: bool = True
 
     def __post_init__(self) -> None:
         if self.coarse_step_px <= 0 or self.coarse_reach_px <= 0 or self.coarse_reach_per_scale_px < 0:
@@ -201,7 +205,8 @@ class ExtractParams:
 @functools.lru_cache(maxsize=8)
 def _thin_gap(p: ExtractParams) -> ExtractParams:
     dp = dataclasses.replace(p.detect, full_resolution_regions=True) if p.passes.thin_gap_full_regions else p.detect
-    return ExtractParams(dp, dataclasses.replace(p.refine, thin_gap_contrast=True), p.identity, p.track, p.passes)
+    rp = dataclasses.replace(p.refine, thin_gap_contrast=True, local_outside_level=p.passes.thin_gap_local_outside)
+    return ExtractParams(dp, rp, p.identity, p.track, p.passes)
 
 
 @functools.lru_cache(maxsize=32)

@@ -142,7 +142,7 @@ class RefineParams:
     # edge against a street scene: brighter here, darker there) keeps its edge points.
     edge_model: str = "either"
     # None, or the longest unbroken share of a side's profiles that may show a dark-to-bright
-    # step (outward) on one straight line 4 px to 45 % of the quadrilateral inside it, bright
+    # step (outward) on one straight line 6 px to 45 % of the quadrilateral inside it, bright
     # from it out to the side (``_inner_step``): a quadrilateral whose side is the far edge of
     # a light strip (a box's margin round the target) shows the target's own edge there
     max_strip_share: float | None = 0.15
@@ -150,6 +150,12 @@ class RefineParams:
     # edge) starts every pass's fit, not only the first pass's RANSAC one, so that the far
     # (falling) step of a thin light gap to dark clutter does not pull the line outward
     rising_first_every_pass: bool = True
+    # With ``local_contrast_px``: whether a side's outside level (``Refined.outside_gray``, for
+    # the darkness, dark-share, frame, cut-off and hidden-edge rules) is the inside level plus the
+    # local contrast of its rising steps, the level just beyond the edge, rather than the mean
+    # 4-8 px out (which dark clutter past a thin light gap pulls down to the target's own).
+    # Off; on in ``extract``'s second look (``ExtractParams.preset_params("thin_gap")``)
+    local_outside_level: bool = False
     # None, or ``(lo, hi)`` px: a side's falling steps off its line, ``lo``-``hi`` px outside
     # it and within ``gap_spread_px`` of their median (the far step of one thin light gap, dark
     # clutter beyond), count towards its support (``_gap_points``)
@@ -279,6 +285,12 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             support[j] = (inl.sum() + _gap_points(sgn[good], inl, res_px, p).sum()) / len(s)
             contrast[j] = _median(con[good])
             lv_in[j], lv_out[j] = _median(lvl[0][good]), _median(lvl[1][good])
+            if p.local_outside_level and p.local_contrast_px is not None and (sgn[good] > 0).any():
+                # the outside level just beyond the edge, where it rises: the inside level and
+                # the step's own (local) contrast, not the mean 4-8 px out, which dark clutter
+                # past a thin light gap pulls down to the target's level or below
+                up = good & (sgn > 0)
+                lv_out[j] = _median(lvl[0][up] + con[up])
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
             npts[j] = int(inl.sum())
             rising[j] = float(np.mean(sgn[good] > 0))
@@ -450,8 +462,8 @@ def _bow(t_px: np.ndarray, d_px: np.ndarray) -> float:
 
 def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in: float = np.nan, level_out: float = np.nan, n: int = 24) -> tuple[int, float, float]:
     """``(side, share, depth_px)``: the side of the quadrilateral ``uv_c`` (px, clockwise)
-    with the most profiles, of ``n`` along it, that show a dark-to-bright step (outward) from 4 px
-    inside it to 45 % of the quadrilateral's inner extent, on one straight line (within
+    with the most profiles, of ``n`` along it, that show a dark-to-bright step (outward) from 6 px
+    inside it (``_STRIP_START_PX`` + the centroid window) to 45 % of the quadrilateral's inner extent, on one straight line (within
     +/- 2 px of a line fitted to them): the inner edge of a light strip, when the side is the strip's
     far edge. A lit interior (a gradient) or marks inside the target (at scattered depths, on
     a few profiles) show none. Nor does a shadow across the target (an arm's, issue 24): its
@@ -468,7 +480,7 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
         t = (b - a) / np.linalg.norm(b - a)
         nin = np.array([-t[1], t[0]])  # inward for a clockwise quad (y down)
         extent = float(np.max((c - a) @ nin))
-        lo, hi = 4.0, _STRIP_DEPTH_SHARE * extent  # the profiles end 4 px inside the side: its own step is no strip
+        lo, hi = _STRIP_START_PX, _STRIP_DEPTH_SHARE * extent
         if hi <= lo + 2:
             continue
         mid = 0.5 * (lo + hi)
@@ -482,7 +494,8 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
         fr = np.array([0.25, 0.5, 0.75])
         way = (pts[:, None, :] + (fr[None, :, None] * depth[:, None, None]) * nin).astype(np.float32).reshape(1, -1, 2)
         lv_way = cv2.remap(gray_f, way[..., 0], way[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(n, 3)
-        ok &= (depth > 2 * R) & np.all(lv_way > 0.5 * (lv_lo + lv_hi)[:, None], axis=1)
+        # (the side's own step is no strip: the centroid window stays clear of it)
+        ok &= (depth > lo + R) & np.all(lv_way > 0.5 * (lv_lo + lv_hi)[:, None], axis=1)
         # ... and lies within 45 % of the quadrilateral's extent *at that profile*: where the
         # opposite side converges on this one (a steep view, a wedge) the profile runs out of
         # the quadrilateral, across its far side and onto whatever lies beyond it
@@ -512,7 +525,11 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
     return best
 
 
-_STRIP_DEPTH_SHARE = 0.45  # how deep inside a quadrilateral ``_inner_step`` looks (share of its extent)
+_STRIP_DEPTH_SHARE = 0.45  # how deep inside a quadrilateral ``_inner_step`` looks (share of its extent) ...
+# ... from this many px inside its side (a step found at least the centroid window further in:
+# 4 px until 2026-12-24, which left strips under 8 px unseen: a card's light margin 6-8 px wide
+# between the target and a darker background was taken into the quadrilateral)
+_STRIP_START_PX = 2.0
 
 
 def _inner_reach(c: np.ndarray, j: int, pts: np.ndarray, nin: np.ndarray) -> np.ndarray:
