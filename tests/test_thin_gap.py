@@ -18,7 +18,7 @@ from sensiservo.vision.extract import ExtractParams, extract
 from sensiservo.vision.nominal import nominal_camera
 from sensiservo.vision import refine as refine_module
 from sensiservo.vision.identity import IdentityParams, check_darkness
-from sensiservo.vision.refine import RefineParams, _gap_points, _inner_reach, check_strip, refine
+from sensiservo.vision.refine import RefineParams, _gap_points, _inner_reach, _parallel_gap_fit, check_strip, refine
 from sensiservo.vision.rejection import Check
 
 CAM = nominal_camera(320, 240)
@@ -66,6 +66,59 @@ def test_the_far_step_of_a_thin_gap_supports_the_side_and_stays_off_its_line(gap
     assert np.abs(CAM.project(r.corners_xy) - QUAD).max() < 0.3
     bare = refine(g, CAM, QUAD, dataclasses.replace(full, gap_support_px=None), ransac=False)
     assert not bare.ok and bare.support[1] < full.min_support
+
+
+@pytest.mark.parametrize(("gap_px", "blur_px"), [(2.0, 0.8), (2.0, 1.2), (2.5, 0.8), (2.5, 1.2), (3.0, 1.2)])
+def test_a_side_mostly_cluttered_is_fitted_as_two_parallel_lines(gap_px, blur_px):
+    """Clutter along 65 % of side BC (from 30 % of it to 95 %), so that under a quarter of its
+    profiles show the target's own rise, and the refinement starts from the gap's far step (as
+    a coarse pass does): with ``parallel_gap_fit`` the side's line moves onto the target's edge
+    (corners within 0.3 px of the drawn ones); without it, it stays on the far step, 2-3 px out,
+    and the quadrilateral is accepted there."""
+    g = _drawn(gap_px, blur_px, cover=(0.3, 0.95))
+    start = QUAD.copy()
+    n = _outward(QUAD[1], QUAD[2])
+    start[1:3] += (gap_px + 0.5) * n
+    full = ExtractParams().preset("full")
+    r = refine(g, CAM, start, full, ransac=False)
+    assert r.ok, r.why
+    assert np.abs(CAM.project(r.corners_xy) - QUAD).max() < 0.3
+    far = refine(g, CAM, start, dataclasses.replace(full, parallel_gap_fit=False), ransac=False)
+    assert far.ok and np.abs(CAM.project(far.corners_xy) - QUAD).max() > gap_px - 0.2
+
+
+def test_parallel_gap_fit_recovers_two_parallel_lines():
+    """Points on two parallel lines 2.7 px apart (normalized plane, f = 400 px), 12 rising on
+    the inner one, 40 falling on the outer, noise 0.1 px and two outliers: the inner line is
+    recovered (normal within 1e-3 rad, offset within 0.1 px); a falling group at 20 deg to it,
+    or 7 px out, is no thin gap (None)."""
+    f = 400.0
+    rng = np.random.default_rng(3)
+    th = np.radians(20.0)
+    n_true = np.array([np.cos(th), np.sin(th)])
+    t_dir = np.array([-n_true[1], n_true[0]])
+    c_true = 0.1
+
+    def line(m, offset_px, along, direction=t_dir, normal=n_true):
+        s = rng.uniform(*along, m)
+        return (c_true + offset_px / f) * normal + s[:, None] * direction + rng.normal(0, 0.1 / f, (m, 1)) * normal
+
+    rising = line(12, 0.0, (-0.2, -0.1))
+    falling = line(40, 2.7, (-0.1, 0.2))
+    falling[:2] += 5.0 / f * n_true  # outliers
+    pts = np.concatenate([rising, falling])
+    rise = np.r_[np.ones(12, bool), np.zeros(40, bool)]
+    start = (n_true, c_true + 2.0 / f, np.ones(52, bool), np.zeros(52))  # a start on the far line, roughly
+    p = RefineParams()
+    n1, c1, inl, res = _parallel_gap_fit(pts, rise, start, f, p)
+    assert abs(np.arctan2(n1[1], n1[0]) - th) < 1e-3
+    assert abs(c1 - c_true) * f < 0.1
+    assert inl[:12].all() and not inl[14:].any()
+    tilted = np.array([np.cos(th + 0.35), np.sin(th + 0.35)])
+    skew = np.concatenate([rising, line(40, 2.7, (-0.1, 0.2), direction=np.array([-tilted[1], tilted[0]]))])
+    assert _parallel_gap_fit(skew, rise, start, f, p) is None
+    wide = np.concatenate([rising, line(40, 7.0, (-0.1, 0.2))])
+    assert _parallel_gap_fit(wide, rise, (n_true, c_true + 6.0 / f, None, None), f, p) is None
 
 
 def test_no_gap_support_without_a_gap():

@@ -161,6 +161,10 @@ class RefineParams:
     # clutter beyond), count towards its support (``_gap_points``)
     gap_support_px: tuple[float, float] | None = (1.5, 5.0)
     gap_spread_px: float = 1.0
+    # With ``edge_model`` "either": a side with too few rising steps for ``rising_first_every_pass``
+    # (at least ``min_edge_points``) and falling ones ``gap_support_px`` beyond them is fitted as
+    # two parallel lines, the target's edge the rising one (``_parallel_gap_fit``)
+    parallel_gap_fit: bool = True
 
     def __post_init__(self) -> None:
         if self.edge_model not in ("rising", "either"):
@@ -280,6 +284,10 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             fit = _robust_line(epts, n0, c0, f, first=first, gate_px=p.ransac_gate_px if first else p.gate_px)
             if fit is None:
                 return _failed(Check.LINE_FIT, np.nan, np.nan, f"edge {j}: line fit failed")
+            if rise is not None and p.parallel_gap_fit and p.min_edge_points <= rise.sum() < least_points and (~rise).sum() >= p.min_edge_points:
+                # too few rising steps to start from alone, most of the side the far steps of a
+                # thin gap: the two as parallel lines, the target's edge through the rising ones
+                fit = _parallel_gap_fit(epts, rise, fit, f, p) or fit
             n1, c1, inl, res_px = fit
             new_n[j], new_c[j] = n1, c1
             support[j] = (inl.sum() + _gap_points(sgn[good], inl, res_px, p).sum()) / len(s)
@@ -325,6 +333,46 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
         or check_strip(gray_f, uv_c, p, level_in, level_out)
     )
     return r if why is None else r.reject(why)
+
+
+def _parallel_gap_fit(pts: np.ndarray, rise: np.ndarray, fit: tuple, f: float, p: RefineParams) -> tuple | None:
+    """A side's line when its edge points are of two kinds on two parallel lines: the rising
+    steps ``pts[rise]`` (the target's own edge, too few to fit alone) and, ``gap_support_px``
+    further out, the falling ones (the far step of a thin light gap to dark clutter along the
+    side). Total least squares of both groups about their own centroids (one normal, an offset
+    each), Tukey-weighted per group; ``fit`` (a :func:`_robust_line` result) starts it. The
+    result is ``fit``'s form for the rising line, or None when the groups are not two parallel
+    lines a gap apart (their offset outside ``gap_support_px``, or an rms above ``max_rms_px``)."""
+    n, c = fit[0], fit[1]
+    lo, hi = p.gap_support_px if p.gap_support_px is not None else (np.inf, -np.inf)
+    groups = (rise, ~rise)
+    w = [np.ones(int(g.sum())) for g in groups]
+    for _ in range(4):
+        r = [(pts[g] @ n - c) * f for g in groups]
+        mid = [np.median(ri) for ri in r]
+        if not lo <= mid[1] - mid[0] <= hi:
+            return None
+        for k, ri in enumerate(r):
+            scale = max(1.4826 * float(np.median(np.abs(ri - mid[k]))), 0.05)
+            u = (ri - mid[k]) / (4.685 * scale)
+            w[k] = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0)
+        if min(float(wk.sum()) for wk in w) < p.min_edge_points / 2:
+            return None
+        cen = [(wk @ pts[g]) / wk.sum() for wk, g in zip(w, groups)]
+        S = sum(((pts[g] - m).T * wk) @ (pts[g] - m) for wk, g, m in zip(w, groups, cen))
+        n_new = np.linalg.eigh(S)[1][:, 0]
+        n = n_new if n_new @ fit[0] >= 0 else -n_new
+        c = float(n @ cen[0])
+    res = (pts @ n - c) * f
+    r_rise = res[rise]
+    inl_r = np.abs(r_rise) < p.gate_px
+    if not inl_r.any():
+        return None
+    scale = max(1.4826 * float(np.median(np.abs(r_rise[inl_r]))), 0.05)
+    inl = np.abs(res) < max(3.0 * scale, 0.3)
+    if float(np.sqrt(np.mean(res[inl] ** 2))) > p.max_rms_px:
+        return None
+    return n, c, inl, res
 
 
 def _gap_points(sgn: np.ndarray, inl: np.ndarray, res_px: np.ndarray, p: RefineParams) -> np.ndarray:
