@@ -161,9 +161,10 @@ class RefineParams:
     # clutter beyond), count towards its support (``_gap_points``)
     gap_support_px: tuple[float, float] | None = (1.5, 5.0)
     gap_spread_px: float = 1.0
-    # With ``edge_model`` "either": a side with too few rising steps for ``rising_first_every_pass``
-    # (at least ``min_edge_points``) and falling ones ``gap_support_px`` beyond them is fitted as
-    # two parallel lines, the target's edge the rising one (``_parallel_gap_fit``)
+    # With ``edge_model`` "either": a side with at least ``min_edge_points`` rising steps and as
+    # many falling ones ``gap_support_px`` beyond them is fitted as two parallel lines, the
+    # target's edge the rising one (``_parallel_gap_fit``; on the same line, as a box's edge
+    # against a scene lighter here and darker there, the plain fit stands)
     parallel_gap_fit: bool = True
 
     def __post_init__(self) -> None:
@@ -284,9 +285,10 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             fit = _robust_line(epts, n0, c0, f, first=first, gate_px=p.ransac_gate_px if first else p.gate_px)
             if fit is None:
                 return _failed(Check.LINE_FIT, np.nan, np.nan, f"edge {j}: line fit failed")
-            if rise is not None and p.parallel_gap_fit and p.min_edge_points <= rise.sum() < least_points and (~rise).sum() >= p.min_edge_points:
-                # too few rising steps to start from alone, most of the side the far steps of a
-                # thin gap: the two as parallel lines, the target's edge through the rising ones
+            if rise is not None and p.parallel_gap_fit and p.min_edge_points <= rise.sum() and (~rise).sum() >= p.min_edge_points:
+                # rising steps and, a thin gap beyond them, its far (falling) steps: the two as
+                # parallel lines, the target's edge through the rising ones (where they are too
+                # few to start from, or the all-points fit let far steps within its gate pull it)
                 fit = _parallel_gap_fit(epts, rise, fit, f, p) or fit
             n1, c1, inl, res_px = fit
             new_n[j], new_c[j] = n1, c1
