@@ -5,14 +5,14 @@ with dark clutter nearby (issue 25's target: >= 95 % within 2 px), per split.
   leaves >= ``eval.metrics.LIGHT_MARGIN_PX`` (2 px) of the light card between it and the side
   (``eval.metrics.light_margin_clutter``, from the drawn parameters); development seeds
   0-999 and 2000-4999 (where the finder is tuned; 2000-4999 added on 2026-12-24, for more
-  failures to learn from), validation seeds 1000-1999, 5000-7999 and 8000-10999 (reported,
-  never tuned on; the last two added on 2026-12-24);
+  failures to learn from), validation seeds 1000-1999, 5000-7999, 8000-10999 and 11000-13999
+  (reported, never tuned on; the last three added on 2026-12-24);
 - mire-2 (``--mire2``): the clutter frames (``eval.mire2.frame_class``) whose every side is
   clear at ``--near-px`` outside (``frame_class`` at that distance: a light band) while
   something as dark lies within 4 px: frames 1-250 development, 251-501 validation; corners
   against the dot reference ``tests/data/mire2_corners.json``.
 
-    PYTHONPATH=src python scripts/vision_light_margin.py [--split development|validation|validation-2|validation-3] [--first-development] [--mire2] [--near-px 2]
+    PYTHONPATH=src python scripts/vision_light_margin.py [--split development|validation|validation-2|validation-3|validation-4] [--first-development] [--mire2] [--near-px 2]
 """
 
 from __future__ import annotations
@@ -34,13 +34,14 @@ REF = Path(__file__).resolve().parents[1] / "tests" / "data" / "mire2_corners.js
 WITHIN_PX = 2.0
 # the seeds of each split (of the ``clutter`` condition; those with a light margin are used)
 # "validation-2" (seeds 5000-7999) was added on 2026-12-24, after "validation" had been looked
-# at once that day, and first run on 5c5a618; "validation-3" (8000-10999) after that, first
-# run on the finder of that day's last change (docs/vision.md)
+# at once that day, and first run on 5c5a618; "validation-3" (8000-10999) first run on f115634;
+# "validation-4" (11000-13999) first run on the finder of that day's last change (docs/vision.md)
 SPLITS = {
     "development": (*range(0, 1000), *range(2000, 5000)),
     "validation": tuple(range(1000, 2000)),
     "validation-2": tuple(range(5000, 8000)),
     "validation-3": tuple(range(8000, 11000)),
+    "validation-4": tuple(range(11000, 14000)),
 }
 FIRST_DEVELOPMENT = range(0, 1000)  # the development split until 2026-12-23
 

@@ -225,18 +225,28 @@ pytestmark_photos = pytest.mark.skipif(not photos_available(), reason="visp-imag
 
 
 @pytestmark_photos
-@pytest.mark.parametrize("seed", [2761, 3219, 4784])
-def test_light_margin_development_seeds_found_within_2_px(seed):
-    """Development seeds (2000-4999) of the light-margin split whose side the finder put on the
-    gap's far step before 2026-12-24 (3.6-4.8 px off): now within 2 px of the composite's true
-    projection; with the plain fit of before (no gap support, the rising steps first only in
-    the RANSAC pass) beyond 2 px."""
+@pytest.mark.parametrize("seed", [899, 2885, 3309])
+def test_light_margin_development_seeds_found_with_the_gap_support(seed):
+    """Development seeds of the light-margin split whose target the finder missed before
+    2026-12-24 (a cluttered side short of support): now within 2 px of the composite's true
+    projection; without the gap support and the parallel fit not found."""
     img = composite(seed, "clutter")
     assert light_margin_clutter(img)
     ex = extract(img.gray, CAM)
     assert ex.found and cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0, ex.reason
-    old = extract(img.gray, CAM, params=ExtractParams(gap_support_px=None, rising_first_every_pass=False))
-    assert not (old.found and cyclic_corner_error(old.corners_px, img.corners_px).max() <= 2.0)
+    assert not extract(img.gray, CAM, params=ExtractParams(gap_support_px=None, parallel_gap_fit=False)).found
+
+
+@pytestmark_photos
+@pytest.mark.parametrize("seed", [629, 3038, 3659, 3978])
+def test_light_margin_development_seeds_within_2_px_with_the_parallel_fit(seed):
+    """Development seeds whose cluttered side the finder put on the gap's far step (2.5-3.9 px
+    off): with the two parallel lines within 2 px (0.2-0.4 px), without them beyond 2 px."""
+    img = composite(seed, "clutter")
+    ex = extract(img.gray, CAM)
+    assert ex.found and cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0, ex.reason
+    old = extract(img.gray, CAM, params=ExtractParams(parallel_gap_fit=False))
+    assert old.found and cyclic_corner_error(old.corners_px, img.corners_px).max() > 2.0
 
 
 @pytestmark_photos
