@@ -64,7 +64,7 @@ def test_the_far_step_of_a_thin_gap_supports_the_side_and_stays_off_its_line(gap
     r = refine(g, CAM, QUAD, full, ransac=False)
     assert r.ok, r.why
     assert np.abs(CAM.project(r.corners_xy) - QUAD).max() < 0.3
-    bare = refine(g, CAM, QUAD, dataclasses.replace(full, gap_support_px=None), ransac=False)
+    bare = refine(g, CAM, QUAD, dataclasses.replace(full, gap_support_px=None, parallel_gap_fit=False), ransac=False)
     assert not bare.ok and bare.support[1] < full.min_support
 
 
@@ -127,7 +127,7 @@ def test_no_gap_support_without_a_gap():
     g = _drawn(None, 1.0)
     full = ExtractParams().preset("full")
     r = refine(g, CAM, QUAD, full, ransac=False)
-    bare = refine(g, CAM, QUAD, dataclasses.replace(full, gap_support_px=None), ransac=False)
+    bare = refine(g, CAM, QUAD, dataclasses.replace(full, gap_support_px=None, parallel_gap_fit=False), ransac=False)
     assert r.ok and bare.ok
     np.testing.assert_array_equal(r.support, bare.support)
 
@@ -140,7 +140,7 @@ def test_gap_points_are_one_parallel_gap_of_falling_steps():
     # the rising point at 3 px (index 6) is no far step; the falling inlier (7) is the line's;
     # 4.9 px (5) is within (1.5, 5) but 2.3 px from the gap's median offset 2.75
     np.testing.assert_array_equal(_gap_points(sgn, inl, res, p), [False, False, True, True, True, False, False, False])
-    assert not _gap_points(sgn, inl, res, dataclasses.replace(p, gap_support_px=None)).any()
+    assert not _gap_points(sgn, inl, res, dataclasses.replace(p, gap_support_px=None, parallel_gap_fit=False)).any()
     assert not _gap_points(sgn, inl, res, dataclasses.replace(p, edge_model="rising")).any()
 
 
@@ -276,3 +276,11 @@ def test_a_narrow_light_strip_is_not_taken_into_the_target(seed, monkeypatch):
     monkeypatch.setattr(refine_module, "_STRIP_START_PX", 4.0)
     old = extract(img.gray, CAM)
     assert old.found and cyclic_corner_error(old.corners_px, img.corners_px).max() > 3.0
+
+
+@pytest.mark.parametrize("bad", [dict(gap_support_px=(5.0, 1.5)), dict(gap_support_px=(0.0, 3.0)), dict(gap_spread_px=0.0), dict(gap_support_px=None)])
+def test_bad_gap_parameters_are_refused(bad):
+    """A gap range that is empty or starts at 0, no spread, or the parallel fit without a gap
+    range to judge it by: a ValueError naming the field, not a silent no-op."""
+    with pytest.raises(ValueError, match="gap_s"):
+        RefineParams(**bad)

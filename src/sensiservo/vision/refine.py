@@ -185,6 +185,12 @@ class RefineParams:
             raise ValueError("RefineParams.thin_gap_contrast needs local_contrast_px (the gap's width is judged within it)")
         if self.sample_step_px <= 0 or self.refine_iterations < 1:
             raise ValueError("RefineParams: sample_step_px must be > 0 and refine_iterations >= 1")
+        if self.gap_support_px is not None and not (len(self.gap_support_px) == 2 and 0 < self.gap_support_px[0] < self.gap_support_px[1]):
+            raise ValueError(f"RefineParams.gap_support_px must be None or (lo, hi) px with 0 < lo < hi, not {self.gap_support_px!r}")
+        if self.gap_spread_px <= 0:
+            raise ValueError("RefineParams.gap_spread_px must be > 0")
+        if self.parallel_gap_fit and self.gap_support_px is None:
+            raise ValueError("RefineParams.parallel_gap_fit needs gap_support_px (the gap's width is judged within it)")
 
 
 @dataclass
@@ -342,14 +348,14 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
 
 def _parallel_gap_fit(pts: np.ndarray, rise: np.ndarray, fit: tuple, f: float, p: RefineParams) -> tuple | None:
     """A side's line when its edge points are of two kinds on two parallel lines: the rising
-    steps ``pts[rise]`` (the target's own edge, too few to fit alone) and, ``gap_support_px``
+    steps ``pts[rise]`` (the target's own edge) and, ``gap_support_px``
     further out, the falling ones (the far step of a thin light gap to dark clutter along the
     side). Total least squares of both groups about their own centroids (one normal, an offset
     each), Tukey-weighted per group; ``fit`` (a :func:`_robust_line` result) starts it. The
     result is ``fit``'s form for the rising line, or None when the groups are not two parallel
     lines a gap apart (their offset outside ``gap_support_px``, or an rms above ``max_rms_px``)."""
     n, c = fit[0], fit[1]
-    lo, hi = p.gap_support_px if p.gap_support_px is not None else (np.inf, -np.inf)
+    lo, hi = p.gap_support_px
     groups = (rise, ~rise)
     w = [np.ones(int(g.sum())) for g in groups]
     for _ in range(4):
