@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from sensiservo.eval.composite import composite, photos_available
-from sensiservo.eval.metrics import cyclic_corner_error, light_margin_clutter
+from sensiservo.eval.metrics import cyclic_corner_error, evaluate_finder, light_margin_clutter
 from sensiservo.vision.extract import ExtractParams, extract
 from sensiservo.vision.nominal import nominal_camera
 from sensiservo.vision import refine as refine_module
@@ -284,3 +284,25 @@ def test_bad_gap_parameters_are_refused(bad):
     range to judge it by: a ValueError naming the field, not a silent no-op."""
     with pytest.raises(ValueError, match="gap_s"):
         RefineParams(**bad)
+
+
+@pytest.mark.slow
+@pytestmark_photos
+def test_light_margin_floor_on_development_seeds_2000_2999():
+    """The light-margin images of development seeds 2000-2999 (161: every side bordered by the
+    light card, dark clutter 2-3 px beyond 1-3 of them), against the composites' true
+    corners: at least 96 % within 2 px and at most 2 beyond 3 px (measured 2026-12-24: 157
+    within 2 px, 1 wrong; the finder of 2026-12-21, 151 and 1). A floor, not the issue's
+    validation figure (docs/vision.md, "The thin gap's far step and two parallel lines")."""
+    seeds = [s for s in range(2000, 3000) if _light_margin(s)]
+    assert len(seeds) == 161
+    st = evaluate_finder("clutter", seeds)
+    within = sum(float(e.max()) <= 2.0 for e in st.errors)
+    assert within >= 0.96 * len(seeds) and st.wrong <= 2, (within, st.wrong)
+
+
+def _light_margin(seed: int) -> bool:
+    try:
+        return light_margin_clutter(composite(seed, "clutter"))
+    except ValueError:  # a card reaching behind the camera: no composite
+        return False
