@@ -146,13 +146,6 @@ class RefineParams:
     # from it out to the side (``_inner_step``): a quadrilateral whose side is the far edge of
     # a light strip (a box's margin round the target) shows the target's own edge there
     max_strip_share: float | None = 0.15
-    # With ``edge_model`` "either": whether the line through a side's rising steps (the
-    # target's own edge) starts every pass's fit, not only the first pass's RANSAC one. Off
-    # (2026-12-24, the development split): on the light-margin set +2 within 2 px and 2 fewer
-    # wrong with it, but on mire-2 frames 1-250 229 found / 3 wrong against 230 / 1 without
-    # (a later pass's rising-only start drifts where the box's light margin is thin);
-    # ``parallel_gap_fit`` takes the thin-gap sides it was for
-    rising_first_every_pass: bool = False
     # With ``local_contrast_px``: whether a side's outside level (``Refined.outside_gray``, for
     # the darkness, dark-share, frame, cut-off and hidden-edge rules) is the inside level plus the
     # local contrast of its rising steps, the level just beyond the edge, rather than the mean
@@ -283,12 +276,12 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
                 return _failed(Check.EDGE_POINTS, len(epts), least_points, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
             first, n0, c0 = it == 0 and ransac, normals[j], offsets[j]
             rise = sgn[good] > 0 if p.edge_model == "either" else None
-            if rise is not None and (first or p.rising_first_every_pass) and not rise.all() and rise.sum() >= least_points:
+            if rise is not None and first and not rise.all() and rise.sum() >= least_points:
                 # the line through the rising steps first (the target's own edge), then all
                 # points from it: falling steps off it (the far side of a thin light gap to
                 # darker clutter, where the gap's own step is too weak) are outliers, whichever
                 # half of the side they hold
-                start = _robust_line(epts[rise], n0, c0, f, first=first, gate_px=p.ransac_gate_px if first else p.gate_px)
+                start = _robust_line(epts[rise], n0, c0, f, first=True, gate_px=p.ransac_gate_px)
                 if start is not None:
                     first, n0, c0 = False, start[0], start[1]
             fit = _robust_line(epts, n0, c0, f, first=first, gate_px=p.ransac_gate_px if first else p.gate_px)
