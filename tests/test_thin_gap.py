@@ -18,6 +18,7 @@ from sensiservo.vision.extract import ExtractParams, extract
 from sensiservo.vision.nominal import nominal_camera
 from sensiservo.vision import refine as refine_module
 from sensiservo.vision.identity import IdentityParams, check_darkness
+from sensiservo.vision.quad import outward_normals
 from sensiservo.vision.refine import RefineParams, _gap_points, _inner_reach, _parallel_gap_fit, check_strip, refine
 from sensiservo.vision.rejection import Check
 
@@ -153,7 +154,7 @@ def test_inner_reach_against_a_ray_march():
         a, b = wedge[j], wedge[(j + 1) % 4]
         nin = -_outward(a, b)
         pts = a + np.linspace(0.1, 0.9, 9)[:, None] * (b - a)
-        got = _inner_reach(wedge, j, pts, nin)
+        got = _inner_reach(wedge, -outward_normals(wedge), j, pts)
         for p, d in zip(pts, got):
             steps = np.arange(0.01, 400.0, 0.01)
             inside = [cv2.pointPolygonTest(poly, (float(x), float(y)), False) >= 0 for x, y in p + steps[:, None] * nin]
@@ -221,10 +222,10 @@ def test_a_light_strip_6_to_8_px_wide_is_seen(strip_px, monkeypatch):
     assert check_strip(g, wide, full, 170.0, 200.0) is None
 
 
-pytestmark_photos = pytest.mark.skipif(not photos_available(), reason="visp-images-data photographs missing")
+needs_photos = pytest.mark.skipif(not photos_available(), reason="ViSP's photographs are missing: apt-get install visp-images-data (or set SENSISERVO_VISP_IMAGES)")
 
 
-@pytestmark_photos
+@needs_photos
 @pytest.mark.parametrize("seed", [899, 2885, 3309])
 def test_light_margin_development_seeds_found_with_the_gap_support(seed):
     """Development seeds of the light-margin split whose target the finder missed before
@@ -237,7 +238,7 @@ def test_light_margin_development_seeds_found_with_the_gap_support(seed):
     assert not extract(img.gray, CAM, params=ExtractParams(gap_support_px=None, parallel_gap_fit=False)).found
 
 
-@pytestmark_photos
+@needs_photos
 @pytest.mark.parametrize("seed", [629, 3038, 3659, 3978])
 def test_light_margin_development_seeds_within_2_px_with_the_parallel_fit(seed):
     """Development seeds whose cluttered side the finder put on the gap's far step (2.5-3.9 px
@@ -249,7 +250,7 @@ def test_light_margin_development_seeds_within_2_px_with_the_parallel_fit(seed):
     assert old.found and cyclic_corner_error(old.corners_px, img.corners_px).max() > 2.0
 
 
-@pytestmark_photos
+@needs_photos
 @pytest.mark.parametrize("seed", [612, 2183, 3176])
 def test_the_second_look_takes_the_outside_level_beyond_the_edges(seed):
     """Development seeds whose pale or cluttered target was "not dark inside" by the mean
@@ -264,7 +265,7 @@ def test_the_second_look_takes_the_outside_level_beyond_the_edges(seed):
     assert not extract(img.gray, CAM, params=ExtractParams(thin_gap_local_outside=False)).found
 
 
-@pytestmark_photos
+@needs_photos
 @pytest.mark.parametrize("seed", [2227, 3302])
 def test_a_narrow_light_strip_is_not_taken_into_the_target(seed, monkeypatch):
     """Development seeds where the quadrilateral took in the card's margin beyond one side
@@ -287,7 +288,7 @@ def test_bad_gap_parameters_are_refused(bad):
 
 
 @pytest.mark.slow
-@pytestmark_photos
+@needs_photos
 def test_light_margin_floor_on_development_seeds_2000_2999():
     """The light-margin images of development seeds 2000-2999 (161: every side bordered by the
     light card, dark clutter 2-3 px beyond 1-3 of them), against the composites' true

@@ -275,7 +275,8 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             if len(epts) < least_points:
                 return _failed(Check.EDGE_POINTS, len(epts), least_points, f"edge {j} not supported ({good.mean():.0%} of {len(s)} profiles)")
             first, n0, c0 = it == 0 and ransac, normals[j], offsets[j]
-            rise = sgn[good] > 0 if p.edge_model == "either" else None
+            up_pts = sgn[good] > 0  # which edge points rise (all of them in the "rising" model)
+            rise = up_pts if p.edge_model == "either" else None
             if rise is not None and first and not rise.all() and rise.sum() >= least_points:
                 # the line through the rising steps first (the target's own edge), then all
                 # points from it: falling steps off it (the far side of a thin light gap to
@@ -297,15 +298,14 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
             support[j] = (inl.sum() + _gap_points(sgn[good], inl, res_px, p).sum()) / len(s)
             contrast[j] = _median(con[good])
             lv_in[j], lv_out[j] = _median(lvl[0][good]), _median(lvl[1][good])
-            if p.local_outside_level and p.local_contrast_px is not None and (sgn[good] > 0).any():
+            if p.local_outside_level and up_pts.any():
                 # the outside level just beyond the edge, where it rises: the inside level and
                 # the step's own (local) contrast, not the mean 4-8 px out, which dark clutter
                 # past a thin light gap pulls down to the target's level or below
-                up = good & (sgn > 0)
-                lv_out[j] = _median(lvl[0][up] + con[up])
+                lv_out[j] = _median((lvl[0][good] + con[good])[up_pts])
             rms[j] = float(np.sqrt(np.mean(res_px[inl] ** 2)))
             npts[j] = int(inl.sum())
-            rising[j] = float(np.mean(sgn[good] > 0))
+            rising[j] = float(np.mean(up_pts))
             if p.min_seen_support is not None and it == p.refine_iterations - 1 and support[j] < p.min_support:
                 if p.hidden_off_line:
                     on_line = good.copy()
@@ -357,9 +357,7 @@ def _parallel_gap_fit(pts: np.ndarray, rise: np.ndarray, fit: tuple, f: float, p
         if not lo <= mid[1] - mid[0] <= hi:
             return None
         for k, ri in enumerate(r):
-            scale = max(1.4826 * float(np.median(np.abs(ri - mid[k]))), 0.05)
-            u = (ri - mid[k]) / (4.685 * scale)
-            w[k] = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0)
+            w[k] = _tukey(ri - mid[k], _robust_scale(ri - mid[k]))
         if min(float(wk.sum()) for wk in w) < p.min_edge_points / 2:
             return None
         cen = [(wk @ pts[g]) / wk.sum() for wk, g in zip(w, groups)]
@@ -372,8 +370,7 @@ def _parallel_gap_fit(pts: np.ndarray, rise: np.ndarray, fit: tuple, f: float, p
     inl_r = np.abs(r_rise) < p.gate_px
     if not inl_r.any():
         return None
-    scale = max(1.4826 * float(np.median(np.abs(r_rise[inl_r]))), 0.05)
-    inl = np.abs(res) < max(3.0 * scale, 0.3)
+    inl = _inliers(res, _robust_scale(r_rise[inl_r]))
     if float(np.sqrt(np.mean(res[inl] ** 2))) > p.max_rms_px:
         return None
     return n, c, inl, res
@@ -512,12 +509,19 @@ def _bow(t_px: np.ndarray, d_px: np.ndarray) -> float:
     return abs(c2) * half * half
 
 
+_STRIP_DEPTH_SHARE = 0.45  # how deep inside a quadrilateral ``_inner_step`` looks (share of its extent) ...
+# ... from this many px inside its side (a step found at least the centroid window further in:
+# 4 px until 2026-12-24, which left strips under 8 px unseen: a card's light margin 6-8 px wide
+# between the target and a darker background was taken into the quadrilateral)
+_STRIP_START_PX = 2.0
+
+
 def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in: float = np.nan, level_out: float = np.nan, n: int = 24) -> tuple[int, float, float]:
     """``(side, share, depth_px)``: the side of the quadrilateral ``uv_c`` (px, clockwise)
-    with the most profiles, of ``n`` along it, that show a dark-to-bright step (outward) from 6 px
-    inside it (``_STRIP_START_PX`` + the centroid window) to 45 % of the quadrilateral's inner extent, on one straight line (within
-    +/- 2 px of a line fitted to them): the inner edge of a light strip, when the side is the strip's
-    far edge. A lit interior (a gradient) or marks inside the target (at scattered depths, on
+    with the most profiles, of ``n`` along it, that show a dark-to-bright step (outward) from
+    6 px inside it (``_STRIP_START_PX`` + the centroid window) to 45 % of the quadrilateral's
+    extent there (``_inner_reach``), on one straight line (within +/- 2 px of a line fitted to
+    them): the inner edge of a light strip, when the side is the strip's far edge. A lit interior (a gradient) or marks inside the target (at scattered depths, on
     a few profiles) show none. Nor does a shadow across the target (an arm's, issue 24): its
     edge inside is a step of under a third of the edges' own (``level_out - level_in``) up to a
     level still within the darkest third (the lit part of a dark target is dark). A grey card
@@ -527,10 +531,10 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
     s = np.linspace(0.1, 0.9, n)[:, None]
     R = p.centroid_halfwidth_px
     best = (0, 0.0, 0.0)
+    inward = -outward_normals(c)
     for j in range(4):
         a, b = c[j], c[(j + 1) % 4]
-        t = (b - a) / np.linalg.norm(b - a)
-        nin = np.array([-t[1], t[0]])  # inward for a clockwise quad (y down)
+        nin = inward[j]
         extent = float(np.max((c - a) @ nin))
         lo, hi = _STRIP_START_PX, _STRIP_DEPTH_SHARE * extent
         if hi <= lo + 2:
@@ -551,7 +555,7 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
         # ... and lies within 45 % of the quadrilateral's extent *at that profile*: where the
         # opposite side converges on this one (a steep view, a wedge) the profile runs out of
         # the quadrilateral, across its far side and onto whatever lies beyond it
-        ok &= depth <= _STRIP_DEPTH_SHARE * _inner_reach(c, j, pts, nin)
+        ok &= depth <= _STRIP_DEPTH_SHARE * _inner_reach(c, inward, j, pts)
         if np.isfinite(level_in) and np.isfinite(level_out):
             third = max(level_out - level_in, 0.0) / 3.0
             ok &= ~(((lv_hi - lv_lo) < third) & (lv_hi < level_in + third))  # a shadow's edge: a small step between two dark levels
@@ -577,26 +581,17 @@ def _inner_step(gray_f: np.ndarray, uv_c: np.ndarray, p: RefineParams, level_in:
     return best
 
 
-_STRIP_DEPTH_SHARE = 0.45  # how deep inside a quadrilateral ``_inner_step`` looks (share of its extent) ...
-# ... from this many px inside its side (a step found at least the centroid window further in:
-# 4 px until 2026-12-24, which left strips under 8 px unseen: a card's light margin 6-8 px wide
-# between the target and a darker background was taken into the quadrilateral)
-_STRIP_START_PX = 2.0
 
 
-def _inner_reach(c: np.ndarray, j: int, pts: np.ndarray, nin: np.ndarray) -> np.ndarray:
-    """How far (px) the quadrilateral ``c`` (clockwise, convex) reaches from each point ``pts``
-    of its side ``j`` along the inward normal ``nin``: the distance to its boundary there."""
+def _inner_reach(c: np.ndarray, inward: np.ndarray, j: int, pts: np.ndarray) -> np.ndarray:
+    """How far (px) the convex quadrilateral ``c`` (corners, px) reaches from each point
+    ``pts`` of its side ``j`` along that side's inward normal (``inward``: the unit inward
+    normals of its sides, ``-quad.outward_normals(c)``): the distance to its boundary there."""
     reach = np.full(len(pts), np.inf)
     for k in range(4):
-        if k == j:
-            continue
-        a, b = c[k], c[(k + 1) % 4]
-        t = (b - a) / np.linalg.norm(b - a)
-        nk = np.array([-t[1], t[0]])  # side k's inward normal
-        toward = float(nk @ nin)
-        if toward < 0:  # the ray leaves through side k: nk . (p + d nin - a) = 0
-            reach = np.minimum(reach, ((pts - a) @ nk) / -toward)
+        toward = float(inward[k] @ inward[j])
+        if k != j and toward < 0:  # the ray leaves through side k: inward[k] . (p + d inward[j] - c[k]) = 0
+            reach = np.minimum(reach, ((pts - c[k]) @ inward[k]) / -toward)
     return reach
 
 
@@ -890,10 +885,31 @@ def _robust_line_reference(pts: np.ndarray, n0: np.ndarray, c0: float, f: float,
             n = -n
         c = float(n[0] * mx + n[1] * my)
         r = (pts @ n - c) * f
-        scale = max(1.4826 * _median(np.abs(r[w > 0])), 0.05)
-        u = r / (4.685 * scale)
-        w = np.where(np.abs(u) < 1, (1 - u**2) ** 2, 0.0)
+        scale = _robust_scale(r[w > 0])
+        w = _tukey(r, scale)
         if w.sum() < 8:
             return None
-    inl = np.abs(r) < max(3 * scale, 0.3)
-    return n, c, inl, r
+    return n, c, _inliers(r, scale), r
+
+
+# the robust line fits' constants (mirrored in ``kernels.robust_line``)
+_MAD_SIGMA = 1.4826  # a normal distribution's sigma per median absolute deviation
+_MIN_SCALE_PX = 0.05  # the least residual scale (px): exact points would give zero
+_TUKEY_C = 4.685  # Tukey's cut, in scales (95 % efficiency)
+
+
+def _robust_scale(r: np.ndarray) -> float:
+    """The residuals' robust scale (px): the median absolute value as a sigma, at least
+    ``_MIN_SCALE_PX``."""
+    return max(_MAD_SIGMA * _median(np.abs(r)), _MIN_SCALE_PX)
+
+
+def _tukey(r: np.ndarray, scale: float) -> np.ndarray:
+    """Tukey's biweight of residuals ``r`` at ``scale``: (1 - u^2)^2 for |u| < 1, u = r / (c scale)."""
+    u = r / (_TUKEY_C * scale)
+    return np.where(np.abs(u) < 1, (1 - u**2) ** 2, 0.0)
+
+
+def _inliers(r: np.ndarray, scale: float) -> np.ndarray:
+    """The residuals within three scales (at least 0.3 px) of the line."""
+    return np.abs(r) < max(3 * scale, 0.3)
