@@ -6,13 +6,15 @@ with dark clutter nearby (issue 25's target: >= 95 % within 2 px), per split.
   (``eval.metrics.light_margin_clutter``, from the drawn parameters); development seeds
   0-999 and 2000-4999 (where the finder is tuned; 2000-4999 added on 2026-12-24, for more
   failures to learn from), validation seeds 1000-1999, 5000-7999, 8000-10999 and 11000-13999
-  (reported, never tuned on; the last three added on 2026-12-24);
+  (reported, never tuned on; the last three added on 2026-12-24); from the second session of
+  2026-12-24 on, all of seeds 0-13999 are development (``--seen``: every one had been looked
+  at) and seeds 14000-16999 validation-5;
 - mire-2 (``--mire2``): the clutter frames (``eval.mire2.frame_class``) whose every side is
   clear at ``--near-px`` outside (``frame_class`` at that distance: a light band) while
   something as dark lies within 4 px: frames 1-250 development, 251-501 validation; corners
   against the dot reference ``tests/data/mire2_corners.json``.
 
-    PYTHONPATH=src python scripts/vision_light_margin.py [--split development|validation|validation-2|validation-3|validation-4] [--first-development] [--mire2] [--near-px 2]
+    PYTHONPATH=src python scripts/vision_light_margin.py [--split development|validation|validation-2|validation-3|validation-4|validation-5] [--first-development | --seen] [--mire2] [--near-px 2]
 """
 
 from __future__ import annotations
@@ -42,7 +44,12 @@ SPLITS = {
     "validation-2": tuple(range(5000, 8000)),
     "validation-3": tuple(range(8000, 11000)),
     "validation-4": tuple(range(11000, 14000)),
+    # the second session of 2026-12-24 tuned on every seed above (all had been looked at: they
+    # are its development set, "seen") and reports on seeds 14000-16999, first run on its final
+    # code (docs/vision.md, "A dark background beyond the card")
+    "validation-5": tuple(range(14000, 17000)),
 }
+SEEN = range(0, 14000)  # --seen: the development set of the second session of 2026-12-24
 FIRST_DEVELOPMENT = range(0, 1000)  # the development split until 2026-12-23
 
 
@@ -81,6 +88,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--split", choices=tuple(SPLITS), help="only this split")
     ap.add_argument("--first-development", action="store_true", help="development: only seeds 0-999 (the split until 2026-12-23)")
+    ap.add_argument("--seen", action="store_true", help="development: all seeds 0-13999 (every split before validation-5), the other splits but validation-5 left out")
     ap.add_argument("--no-synthetic", action="store_true", help="only mire-2 (with --mire2)")
     ap.add_argument("--mire2", action="store_true", help="also mire-2's frames of that description")
     ap.add_argument("--near-px", type=float, default=2.0, help="mire-2: the light band's width judged at this distance")
@@ -89,6 +97,8 @@ def main() -> None:
     if not photos_available():
         raise SystemExit(str(PhotosMissing("the background photographs are missing: apt-get install visp-images-data")))
     splits = dict(SPLITS, development=FIRST_DEVELOPMENT) if a.first_development else SPLITS
+    if a.seen:
+        splits = {"development": SEEN, "validation-5": SPLITS["validation-5"]}
     for name, seeds in splits.items():
         if a.no_synthetic or (a.split and name != a.split):
             continue

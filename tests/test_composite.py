@@ -405,7 +405,8 @@ def test_a_dark_background_round_a_light_disc_is_no_cut_off_target():
     round a light disc: its outline is not convex, so it cannot be a quadrilateral cut by the
     image border (``CutRegion.convex``). The finder returns the target within 2 px; with the
     rule of any region (``IdentityParams.cut_off_convex=False``) it refused the frame as
-    partly out of view."""
+    partly out of view (and the surround rule is off here: the disc's background lies beyond
+    the card too)."""
     img = composite(211, "clutter")
     c = img.corners_px
     assert light_margin_clutter(img)
@@ -414,5 +415,24 @@ def test_a_dark_background_round_a_light_disc_is_no_cut_off_target():
     ex = extract(img.gray, cam)
     assert ex.found, ex.reason
     assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
-    before = extract(img.gray, cam, params=ExtractParams(cut_off_convex=False))
+    before = extract(img.gray, cam, params=ExtractParams(cut_off_convex=False, cut_off_surround_share=None))
+    assert not before.found and before.rejection is not None and before.rejection.kind is Check.CUT_OFF, before.reason
+
+
+@pytest.mark.parametrize("seed", [864, 4030])
+def test_a_dark_background_beyond_the_card_is_no_cut_off_target(seed):
+    """Light-margin development seeds 864 and 4030: the target, wholly in view, lies on a
+    light card, and beyond the card a dark background, larger, as dark and convex, touches the
+    border. It lies outside the hull of the card round the target
+    (``identity.surround_share``), so it is no target cut off: the finder returns the target
+    within 2 px. Without the surround rule it refused the frame as partly out of view."""
+    img = composite(seed, "clutter")
+    c = img.corners_px
+    assert light_margin_clutter(img)
+    assert np.all(c >= BORDER_MARGIN_PX) and np.all(c <= np.array([320, 240]) - 1 - BORDER_MARGIN_PX)
+    cam = nominal_camera(320, 240)
+    ex = extract(img.gray, cam)
+    assert ex.found, ex.reason
+    assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
+    before = extract(img.gray, cam, params=ExtractParams(cut_off_surround_share=None))
     assert not before.found and before.rejection is not None and before.rejection.kind is Check.CUT_OFF, before.reason

@@ -16,7 +16,9 @@ from sensiservo.eval.mire2 import frame_class
 from sensiservo.vision.detect import CutRegion
 from sensiservo.vision.extract import extract
 from sensiservo.vision.rejection import Check
+from sensiservo.vision import identity
 from sensiservo.vision.identity import IdentityParams, check_cut_off
+from sensiservo.vision.quad import poly_area
 from sensiservo.vision.nominal import nominal_camera
 from sensiservo.vision.refine import PLAIN_EDGES, RefineParams, refine
 
@@ -74,6 +76,38 @@ def test_cut_region_of_about_the_targets_size_is_not_taken_for_the_target():
     assert check_cut_off(20000, 50.0, 150.0, brighter, p) is None
     darker = [CutRegion(area_px=3 * 20000, mean_gray=10.0)]  # 40 % of the contrast darker: a photograph's dark area
     assert check_cut_off(20000, 50.0, 150.0, darker, p) is None
+
+
+def _box(x0, y0, x1, y1):
+    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+
+
+def test_cut_region_beyond_the_light_card_round_the_quadrilateral_is_not_the_target():
+    """Drawn geometry: a light card (grey 200) on a dark background (30) reaching the left
+    border; the quadrilateral (40) on the card. A dark region cut by the border on the card (a
+    target cut off on the same surface) rejects the quadrilateral; the dark background beyond
+    the card, as large and as dark, does not (it lies outside the card's hull: share 0), unless
+    the surround rule is off or no image is given."""
+    img = np.full((200, 300), 30.0, np.float32)
+    img[10:190, 0:150] = 200.0  # the card
+    img[60:120, 60:110] = 40.0  # the quadrilateral
+    img[80:140, 0:40] = 40.0  # a target cut off by the left border, on the card
+    quad = _box(60, 60, 109, 119)
+    area = abs(poly_area(quad))
+    on_card = CutRegion(area_px=40 * 60, mean_gray=40.0, outline_px=_box(0, 80, 39, 139))
+    beyond = CutRegion(area_px=150 * 200 + 2 * 10 * 150, mean_gray=30.0, outline_px=np.array([[150.0, 0], [299, 0], [299, 199], [0, 199], [0, 190], [150, 190], [150, 10], [0, 10], [0, 0]]))
+    p = IdentityParams(partial_area_ratio=0.5)  # the cut target here is smaller than the quadrilateral
+    assert identity.surround_share(img, quad, 40.0, 200.0, on_card.outline_px) == pytest.approx(1.0)
+    assert identity.surround_share(img, quad, 40.0, 200.0, beyond.outline_px) < 0.05
+    why = check_cut_off(area, 40.0, 200.0, [on_card], p, img, quad)
+    assert why is not None and why.kind is Check.CUT_OFF
+    assert check_cut_off(area, 40.0, 200.0, [beyond], p, img, quad) is None
+    assert check_cut_off(area, 40.0, 200.0, [beyond], p) is not None  # without the image: the rule as before
+    off = IdentityParams(partial_area_ratio=0.5, cut_off_surround_share=None)
+    assert check_cut_off(area, 40.0, 200.0, [beyond], off, img, quad) is not None
+    for bad in (dict(cut_off_surround_share=0.0), dict(cut_off_surround_share=1.5), dict(surround_ring_px=(6.0, 2.0)), dict(surround_ring_px=(-1.0, 2.0))):
+        with pytest.raises(ValueError):
+            IdentityParams(**bad)
 
 
 @pytest.mark.slow

@@ -137,6 +137,8 @@ class CutRegion:
     # image border is (the intersection of two convex figures); a dark background round a
     # light disc or board is not (``IdentityParams.cut_off_convex``)
     convex: bool = True
+    # its outline (the contour within ``cut_approx_share``), input pixels; None: not kept
+    outline_px: np.ndarray | None = None
 
 
 @dataclass
@@ -184,6 +186,7 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
         c.corners_px = c.corners_px * k + 0.5 * (k - 1)
     for q in cut:
         q.area_px *= k**2
+        q.outline_px = q.outline_px * k + 0.5 * (k - 1)
     ev = _evidence(blurred, np.array([c.corners_px for c in contour]), p.evidence_step_px, step, scale=k)
     for c, e in zip(contour, ev):
         c.evidence = float(e)
@@ -469,7 +472,8 @@ def _contour_candidates(blurred: np.ndarray, p: DetectParams, min_area: float, h
                     m &= mask  # the region's own pixels: holes (a light board inside it) are not
                     n_px = float(f * f * cv2.countNonZero(m))
                     if n_px / hull_area > p.cut_min_solidity:
-                        cut.append(CutRegion(n_px, float(cv2.mean(small, m)[0]), bool(cv2.isContourConvex(a.reshape(-1, 1, 2).astype(np.int32)))))
+                        convex = bool(cv2.isContourConvex(a.reshape(-1, 1, 2).astype(np.int32)))
+                        cut.append(CutRegion(n_px, float(cv2.mean(small, m)[0]), convex, a.astype(float) * f + 0.5 * (f - 1)))
                 continue
             if approx is None or len(approx) != 4:
                 continue

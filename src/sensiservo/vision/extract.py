@@ -368,7 +368,7 @@ def _choose(
         corners_px = camera.project(r.corners_xy)
         if (why := check_in_view(corners_px, camera, ip)) is not None:
             return _fail(f"partly_out_of_view: {why}", diag, t_start, why)
-        if previous is None and (why := check_cut_off(poly_area(corners_px), r.inside_gray, r.outside_gray, cut, ip)) is not None:
+        if previous is None and (why := check_cut_off(poly_area(corners_px), r.inside_gray, r.outside_gray, cut, ip, gray_f, corners_px)) is not None:
             return _fail(f"partly_out_of_view: {why}", diag, t_start, why)
         diag["hidden_sides"] = int(np.sum(r.support < full.min_support))
         return _success(r, cand, camera, previous, diag, t_start, reference)

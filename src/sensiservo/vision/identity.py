@@ -43,6 +43,7 @@ __all__ = [
     "check_cut_off",
     "rank",
     "dark_share",
+    "surround_share",
     "frames_around",
     "label_shift",
 ]
@@ -91,6 +92,15 @@ class IdentityParams:
     # bounded by a light disc or curved shape is not (False: any region, the rule before
     # 2026-12-21)
     cut_off_convex: bool = True
+    # ... and only a region on the candidate's own light surround (``surround_share``): the
+    # target cut off lies on the surface the candidate lies on, so that surface's light region
+    # (the component round the candidate) wraps round it; a dark background beyond the light
+    # card that holds the candidate lies outside that card's hull. A region counts when at
+    # least this share of it is inside the hull (None: any, the rule before 2026-12-24; chosen
+    # on the light-margin development split, docs/vision.md)
+    cut_off_surround_share: float | None = 0.8
+    # the candidate's surround is read this far outside its edges (px, from-to)
+    surround_ring_px: tuple[float, float] = (2.0, 6.0)
     # Optional shape prior: the target's width / height (e.g. 0.3275 / 0.2). A candidate whose
     # aspect ratio as a rectangle in space (``rectangle_shape``: recovered through the camera,
     # whatever the tilt) differs by more than ``aspect_tolerance`` (relative) is rejected --
@@ -102,6 +112,13 @@ class IdentityParams:
     # rectangle's is 90 deg at any tilt; with a nominal one (an unknown focal length) mire-2's
     # square gives 81-92 deg, random dark quadrilaterals mostly far more
     max_skew_deg: float | None = 15.0
+
+    def __post_init__(self) -> None:
+        if self.cut_off_surround_share is not None and not 0.0 < self.cut_off_surround_share <= 1.0:
+            raise ValueError(f"IdentityParams: cut_off_surround_share must be in (0, 1] or None, not {self.cut_off_surround_share}")
+        r0, r1 = self.surround_ring_px
+        if not 0.0 <= r0 < r1:
+            raise ValueError(f"IdentityParams: surround_ring_px must be (from, to) px with 0 <= from < to, not {self.surround_ring_px}")
 
 
 def rectangle_shape(corners_xy: np.ndarray) -> tuple[float, float]:
@@ -273,16 +290,71 @@ def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outsid
     return out
 
 
-def check_cut_off(area_px: float, inside_gray: float, outside_gray: float, cut_regions: list[CutRegion], p: IdentityParams) -> Rejection | None:
+def surround_share(
+    gray_f: np.ndarray,
+    corners_px: np.ndarray,
+    inside_gray: float,
+    outside_gray: float,
+    outline_px: np.ndarray,
+    ring_px: tuple[float, float] = IdentityParams.surround_ring_px,
+) -> float:
+    """The share of the region ``outline_px`` (a polygon, px) inside the convex hull of the
+    quadrilateral ``corners_px``'s light surround: the 4-connected component of pixels at least
+    halfway from ``inside_gray`` to ``outside_gray`` that holds most of the light pixels
+    ``ring_px`` outside its edges. 1 for a dark region on the surface round the quadrilateral,
+    small for one beyond the light card that holds it; 0 when the ring has no light pixel.
+
+    >>> img = np.full((100, 100), 30, np.float32); img[10:90, 5:60] = 200  # a card on dark
+    >>> img[30:60, 20:45] = 40  # the quadrilateral on the card
+    >>> quad = np.array([[20.0, 30.0], [44.0, 30.0], [44.0, 59.0], [20.0, 59.0]])
+    >>> beyond = np.array([[65.0, 0.0], [99.0, 0.0], [99.0, 99.0], [65.0, 99.0]])  # the dark right part
+    >>> on_card = np.array([[5.0, 70.0], [30.0, 70.0], [30.0, 89.0], [5.0, 89.0]])
+    >>> round(surround_share(img, quad, 40.0, 200.0, beyond), 2), round(surround_share(img, quad, 40.0, 200.0, on_card), 2)
+    (0.0, 1.0)
+    """
+    mid = 0.5 * (inside_gray + outside_gray)
+    light = (np.asarray(gray_f) >= mid).astype(np.uint8)
+    _, labels = cv2.connectedComponents(light, connectivity=4)
+    quad = np.zeros_like(light)
+    cv2.fillPoly(quad, [np.round(np.asarray(corners_px)).astype(np.int32)], 1)
+    r0, r1 = (int(round(r)) for r in ring_px)
+    disc = lambda r: cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    ring = (cv2.dilate(quad, disc(r1)) > cv2.dilate(quad, disc(r0))) & (light > 0)
+    if not ring.any():
+        return 0.0
+    own = np.bincount(labels[ring]).argmax()
+    ys, xs = np.nonzero(labels == own)
+    hull = cv2.convexHull(np.stack([xs, ys], axis=1).astype(np.int32))
+    inside = np.zeros_like(light)
+    cv2.fillPoly(inside, [hull], 1)
+    region = np.zeros_like(light)
+    cv2.fillPoly(region, [np.round(np.asarray(outline_px)).astype(np.int32)], 1)
+    n = int(region.sum())
+    return float((inside & region).sum() / n) if n else 0.0
+
+
+def check_cut_off(
+    area_px: float,
+    inside_gray: float,
+    outside_gray: float,
+    cut_regions: list[CutRegion],
+    p: IdentityParams,
+    gray_f: np.ndarray | None = None,
+    corners_px: np.ndarray | None = None,
+) -> Rejection | None:
     """The quadrilateral of ``area_px`` (grey ``inside_gray`` inside its edges,
     ``outside_gray`` outside) is probably not the target when a dark region cut by the image
-    border is larger (``partial_area_ratio``) and about as dark (``partial_dark_frac``): the
-    rejection's value is that region's area / the quadrilateral's. None if there is none (or
-    the rule is off)."""
+    border is larger (``partial_area_ratio``) and about as dark (``partial_dark_frac``) and,
+    given the image ``gray_f`` and the quadrilateral's ``corners_px``, lies on its light
+    surround (``cut_off_surround_share``, :func:`surround_share`): the rejection's value is
+    that region's area / the quadrilateral's. None if there is none (or the rule is off)."""
     if p.partial_dark_frac is None:
         return None
     tol = p.partial_dark_frac * (outside_gray - inside_gray)
     bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and abs(q.mean_gray - inside_gray) <= tol and (q.convex or not p.cut_off_convex)]
+    if bigger and p.cut_off_surround_share is not None and gray_f is not None and corners_px is not None:
+        # (only when a region passed the cheap tests: the surround's components cost ~1 ms)
+        bigger = [q for q in bigger if q.outline_px is None or surround_share(gray_f, corners_px, inside_gray, outside_gray, q.outline_px, p.surround_ring_px) >= p.cut_off_surround_share]
     if not bigger:
         return None
     msg = (
