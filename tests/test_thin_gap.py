@@ -187,7 +187,8 @@ def test_the_local_outside_level_is_the_card_not_the_clutter(gap_px):
     the level just beyond the rising steps (``RefineParams.local_outside_level``, the second
     look's) is near the card's, within 10 grey of the drawn 200, and the target passes the darkness check."""
     g = _drawn(gap_px, 0.8, cover=(0.15, 0.85), sides=(0, 1, 2))
-    second = ExtractParams().preset_params("thin_gap").preset("full")
+    # (the pale floor off: its weaker steps in the gap take the level 11 grey lower, 189 at 2.5 px)
+    second = ExtractParams(thin_gap_pale_contrast_gray=None).preset_params("thin_gap").preset("full")
     assert second.local_outside_level
     r = refine(g, CAM, QUAD, second, ransac=False)
     assert r.ok, r.why
@@ -230,23 +231,25 @@ needs_photos = pytest.mark.skipif(not photos_available(), reason="ViSP's photogr
 def test_light_margin_development_seeds_found_with_the_gap_support(seed):
     """Development seeds of the light-margin split whose target the finder missed before
     2026-12-24 (a cluttered side short of support): now within 2 px of the composite's true
-    projection; without the gap support and the parallel fit not found."""
+    projection; without the gap support and the parallel fit not found (nor the second look's
+    pale floor, which finds them too since the second session of 2026-12-24)."""
     img = composite(seed, "clutter")
     assert light_margin_clutter(img)
     ex = extract(img.gray, CAM)
     assert ex.found and cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0, ex.reason
-    assert not extract(img.gray, CAM, params=ExtractParams(gap_support_px=None, parallel_gap_fit=False)).found
+    assert not extract(img.gray, CAM, params=ExtractParams(gap_support_px=None, parallel_gap_fit=False, thin_gap_pale_contrast_gray=None)).found
 
 
 @needs_photos
 @pytest.mark.parametrize("seed", [629, 3038, 3659, 3978])
 def test_light_margin_development_seeds_within_2_px_with_the_parallel_fit(seed):
     """Development seeds whose cluttered side the finder put on the gap's far step (2.5-3.9 px
-    off): with the two parallel lines within 2 px (0.2-0.4 px), without them beyond 2 px."""
+    off): with the two parallel lines within 2 px (0.2-0.4 px), without them (and without the
+    second look's pale floor, which brings 629 within 1.3 px too) beyond 2 px."""
     img = composite(seed, "clutter")
     ex = extract(img.gray, CAM)
     assert ex.found and cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0, ex.reason
-    old = extract(img.gray, CAM, params=ExtractParams(parallel_gap_fit=False))
+    old = extract(img.gray, CAM, params=ExtractParams(parallel_gap_fit=False, thin_gap_pale_contrast_gray=None))
     assert old.found and cyclic_corner_error(old.corners_px, img.corners_px).max() > 2.0
 
 
@@ -307,3 +310,48 @@ def _light_margin(seed: int) -> bool:
         return light_margin_clutter(composite(seed, "clutter"))
     except ValueError:  # a card reaching behind the camera: no composite
         return False
+
+
+@pytest.mark.parametrize(("contrast", "blur_px"), [(18.0, 1.2), (20.0, 1.5), (22.0, 1.5)])
+def test_the_second_look_finds_a_pale_target_with_the_lower_contrast_floor(contrast, blur_px):
+    """Drawn geometry: a target 18-22 grey below its card, blurred 1.2-1.5 px, noise 1 grey.
+    Its profiles' local contrast is below the first look's 20 grey: the second look with
+    ``PassParams.thin_gap_pale_contrast_gray`` (14) finds it within 0.3 px of the polygon drawn;
+    without it, it is not found. 16 grey is below what the detection sees (not found either
+    way)."""
+    g = _drawn(None, blur_px, contrast=contrast).astype(np.uint8)
+    ex = extract(g, CAM)
+    assert ex.found and cyclic_corner_error(ex.corners_px, QUAD).max() < 0.3, ex.reason
+    assert not extract(g, CAM, params=ExtractParams(thin_gap_pale_contrast_gray=None)).found
+    assert not extract(_drawn(None, blur_px, contrast=16.0).astype(np.uint8), CAM).found
+
+
+@needs_photos
+@pytest.mark.parametrize("seed", [737, 5967, 6241, 9946])
+def test_light_margin_development_seeds_of_pale_targets_found_in_the_second_look(seed):
+    """Light-margin development seeds (of 0-13999, the second session of 2026-12-24) whose pale
+    target (25-30 grey before the photometrics) had a side short of support at the 20 grey
+    floor: the second look with the 14 grey floor finds it within 2 px; without it, not."""
+    img = composite(seed, "clutter")
+    assert light_margin_clutter(img)
+    ex = extract(img.gray, CAM)
+    assert ex.found and cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0, ex.reason
+    assert not extract(img.gray, CAM, params=ExtractParams(thin_gap_pale_contrast_gray=None)).found
+
+
+def test_the_pale_floor_holds_for_pale_targets_only():
+    """``RefineParams.pale_min_contrast_gray`` applies to a candidate whose contrast from its
+    starting corners (``refine.rough_contrast``) is below ``pale_contrast_gray``: drawn, a target
+    20 grey below its card (blur 1.5 px) is refined with the pale floor (14) and fails at the
+    first look's 20; counted as not pale (``pale_contrast_gray`` 10 < 20) it fails again."""
+    g = _drawn(None, 1.5, contrast=20.0)
+    assert abs(refine_module.rough_contrast(g, QUAD) - 20.0) < 2.0
+    assert not refine(g, CAM, QUAD, RefineParams()).ok
+    assert refine(g, CAM, QUAD, RefineParams(pale_min_contrast_gray=14.0)).ok
+    assert not refine(g, CAM, QUAD, RefineParams(pale_min_contrast_gray=14.0, pale_contrast_gray=10.0)).ok
+
+
+@pytest.mark.parametrize("bad", [dict(thin_gap_pale_contrast_gray=0.0), dict(thin_gap_pale_contrast_gray=-5.0), dict(pale_min_contrast_gray=25.0), dict(pale_min_contrast_gray=0.0), dict(pale_contrast_gray=0.0)])
+def test_a_bad_pale_contrast_floor_raises(bad):
+    with pytest.raises(ValueError, match="pale"):
+        ExtractParams(**bad)

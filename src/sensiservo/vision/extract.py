@@ -102,12 +102,20 @@ class PassParams:
     # clutter past a thin gap on 2-3 sides makes a pale target "not dark inside" by the mean
     # 4-8 px out (2026-12-24, chosen on the development split)
     thin_gap_local_outside: bool = True
+    # ... and a pale candidate's least contrast (``RefineParams.pale_min_contrast_gray``; the
+    # first look's is 20 grey) this (None: the first look's): a pale target's step of 25-50
+    # grey, blurred and shaded, leaves its profiles' local contrast near 20, so that a side
+    # falls short of support (2026-12-24, second session: chosen on the light-margin
+    # development seeds 0-13999, docs/vision.md, "Pale targets in the second look")
+    thin_gap_pale_contrast_gray: float | None = 14.0
 
     def __post_init__(self) -> None:
         if self.coarse_step_px <= 0 or self.coarse_reach_px <= 0 or self.coarse_reach_per_scale_px < 0:
             raise ValueError("PassParams: coarse_step_px and coarse_reach_px must be > 0, coarse_reach_per_scale_px >= 0")
         if self.coarse_iterations < 1 or self.full_iterations < 1:
             raise ValueError("PassParams: coarse_iterations and full_iterations must be >= 1")
+        if self.thin_gap_pale_contrast_gray is not None and not self.thin_gap_pale_contrast_gray > 0:
+            raise ValueError(f"PassParams: thin_gap_pale_contrast_gray must be > 0 or None, not {self.thin_gap_pale_contrast_gray}")
 
 
 _STAGES = {"detect": DetectParams, "refine": RefineParams, "identity": IdentityParams, "track": TrackParams, "passes": PassParams}
@@ -178,12 +186,16 @@ class ExtractParams:
     def preset_params(self, name: str) -> ExtractParams:
         """The whole parameter set of a second look: ``"thin_gap"``, this one with
         ``RefineParams.thin_gap_contrast`` and (``PassParams.thin_gap_full_regions``)
-        ``DetectParams.full_resolution_regions`` (:func:`extract` when nothing held,
+        ``DetectParams.full_resolution_regions``, the outside level beyond the edges
+        (``PassParams.thin_gap_local_outside``) and the least contrast
+        of a pale candidate ``PassParams.thin_gap_pale_contrast_gray`` (:func:`extract` when nothing held,
         ``PassParams.thin_gap_retry``).
 
         >>> t = ExtractParams().preset_params("thin_gap")
-        >>> t.refine.thin_gap_contrast, t.detect.full_resolution_regions
-        (True, True)
+        >>> t.refine.thin_gap_contrast, t.detect.full_resolution_regions, t.refine.pale_min_contrast_gray
+        (True, True, 14.0)
+        >>> ExtractParams().refine.pale_min_contrast_gray is None  # the first look's: 20 grey for all
+        True
         """
         if name != "thin_gap":
             raise ValueError(f"ExtractParams.preset_params: unknown preset {name!r}; choose from thin_gap")
@@ -206,6 +218,8 @@ class ExtractParams:
 def _thin_gap(p: ExtractParams) -> ExtractParams:
     dp = dataclasses.replace(p.detect, full_resolution_regions=True) if p.passes.thin_gap_full_regions else p.detect
     rp = dataclasses.replace(p.refine, thin_gap_contrast=True, local_outside_level=p.passes.thin_gap_local_outside)
+    if p.passes.thin_gap_pale_contrast_gray is not None:
+        rp = dataclasses.replace(rp, pale_min_contrast_gray=p.passes.thin_gap_pale_contrast_gray)
     return ExtractParams(dp, rp, p.identity, p.track, p.passes)
 
 

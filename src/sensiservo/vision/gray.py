@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["to_gray", "noise_sigma"]
+__all__ = ["to_gray", "noise_sigma", "sample"]
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
@@ -49,3 +49,14 @@ def noise_sigma(gray: np.ndarray) -> float:
     at = lambda r: int(np.searchsorted(cum, r, side="right"))  # noqa: E731 - value of rank r
     med = float(at(k)) if n % 2 else 0.5 * (at(k - 1) + at(k))
     return float(1.4826 * med / np.sqrt(2.0))
+
+
+def sample(gray_f: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """The grey levels of the float32 image ``gray_f`` at the points ``pts`` ``(n, 2)`` (x, y
+    px), bilinear, the border replicated beyond the image.
+
+    >>> sample(np.array([[0.0, 10.0], [20.0, 30.0]], np.float32), np.array([[0.5, 0.5], [5.0, 0.0]])).tolist()
+    [15.0, 10.0]
+    """
+    xy = np.asarray(pts, dtype=np.float32).reshape(1, -1, 2)
+    return cv2.remap(gray_f, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()

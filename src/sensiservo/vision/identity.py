@@ -29,7 +29,8 @@ import numpy as np
 from ..features import FeatureSet
 from .camera import Camera
 from .detect import CutRegion
-from .quad import poly_area
+from .gray import sample
+from .quad import interior_grid, poly_area
 from .rejection import Check, Rejection
 
 __all__ = [
@@ -259,13 +260,7 @@ def dark_share(gray_f: np.ndarray, corners_px: np.ndarray, inside_gray: float, o
     >>> dark_share(img, sq, 40.0, 200.0), dark_share(img, sq + [30.0, 0.0], 40.0, 200.0)
     (1.0, 0.5)
     """
-    c = np.asarray(corners_px, dtype=np.float64)
-    u = np.linspace(0.1, 0.9, n)
-    U, V = np.meshgrid(u, u)
-    U, V = U.ravel()[:, None], V.ravel()[:, None]
-    pts = (1 - U) * (1 - V) * c[0] + U * (1 - V) * c[1] + U * V * c[2] + (1 - U) * V * c[3]
-    xy = pts.astype(np.float32).reshape(1, -1, 2)
-    v = cv2.remap(gray_f, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+    v = sample(gray_f, interior_grid(corners_px, n, 0.1, 0.9))
     return float(np.mean(v < 0.5 * (inside_gray + outside_gray)))
 
 

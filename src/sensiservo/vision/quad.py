@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-__all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "outward_normals"]
+__all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "outward_normals", "interior_grid"]
 
 
 # Scalar Python on the corners: for 4 points it is ~20x faster than the same formulas as
@@ -99,3 +99,16 @@ def outward_normals(c: np.ndarray) -> np.ndarray:
             s = -s
         out.append((nx * s, ny * s))
     return np.array(out)
+
+
+def interior_grid(c: np.ndarray, n: int, lo: float = 0.1, hi: float = 0.9) -> np.ndarray:
+    """``n`` x ``n`` points ``(n * n, 2)`` inside the quadrilateral ``c``, bilinear in its
+    corners, ``lo``-``hi`` of the way across each pair of opposite sides.
+
+    >>> interior_grid(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]), 2, 0.2, 0.8).round(9).tolist()
+    [[2.0, 2.0], [8.0, 2.0], [2.0, 8.0], [8.0, 8.0]]
+    """
+    c = np.asarray(c, dtype=np.float64)
+    U, V = np.meshgrid(np.linspace(lo, hi, n), np.linspace(lo, hi, n))
+    U, V = U.ravel()[:, None], V.ravel()[:, None]
+    return (1 - U) * (1 - V) * c[0] + U * (1 - V) * c[1] + U * V * c[2] + (1 - U) * V * c[3]

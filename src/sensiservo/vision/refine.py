@@ -15,6 +15,7 @@ The defaults of :class:`RefineParams` are the finder's (``vision.extract``): the
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -24,7 +25,8 @@ import numpy as np
 
 from . import kernels
 from .camera import _UNDISTORT_CRITERIA, Camera
-from .quad import clockwise, is_convex_cw, outward_normals, poly_area
+from .gray import sample
+from .quad import clockwise, interior_grid, is_convex_cw, outward_normals, poly_area
 from .rejection import Check, Rejection
 
 __all__ = [
@@ -112,6 +114,14 @@ class RefineParams:
     min_contrast_gray: float = 20.0  # a side's median contrast, at least (grey levels) ...
     # ... and a single profile shows the edge with this share of it
     profile_contrast_share: float = 1.0
+    # None, or a pale target's ``min_contrast_gray`` (wherever it is used): one whose contrast
+    # from the starting corners (``rough_contrast``: the median grey 4 px outside its sides
+    # minus that inside) is below ``pale_contrast_gray``. A step of 25-50 grey, blurred and
+    # shaded, leaves its profiles' local contrast near 20, so that a side falls short of
+    # support; a dark target keeps the floor, which keeps weak texture and clutter steps off its
+    # sides. Off; 14 in ``extract``'s second look (``PassParams.thin_gap_pale_contrast_gray``)
+    pale_min_contrast_gray: float | None = None
+    pale_contrast_gray: float = 50.0
     max_rms_px: float = 1.5
     # None, or the largest bow of an edge (px), + max_bow_frac x its length: edges are straight
     # (the tangent quadrilateral of a dark disc is no target; 1.5 % of a side allows an
@@ -182,6 +192,10 @@ class RefineParams:
             raise ValueError(f"RefineParams.gap_support_px must be None or (lo, hi) px with 0 < lo < hi, not {self.gap_support_px!r}")
         if self.gap_spread_px <= 0:
             raise ValueError("RefineParams.gap_spread_px must be > 0")
+        if self.pale_min_contrast_gray is not None and not 0 < self.pale_min_contrast_gray <= self.min_contrast_gray:
+            raise ValueError(f"RefineParams.pale_min_contrast_gray must be None or in (0, min_contrast_gray], not {self.pale_min_contrast_gray}")
+        if not self.pale_contrast_gray > 0:
+            raise ValueError(f"RefineParams.pale_contrast_gray must be > 0, not {self.pale_contrast_gray}")
         if self.parallel_gap_fit and self.gap_support_px is None:
             raise ValueError("RefineParams.parallel_gap_fit needs gap_support_px (the gap's width is judged within it)")
 
@@ -226,6 +240,31 @@ def _failed(kind: Check, value: float, limit: float, message: str) -> Refined:
     return Refined(False, message, rejection=Rejection(kind, float(value), float(limit), message))
 
 
+_ROUGH_OUT_PX = 4.0  # ``rough_contrast``: the outside is read this far beyond the sides (past the blur) ...
+_ROUGH_PER_SIDE = 16  # ... at this many points along each (10-90 %)
+_ROUGH_GRID = 8  # the inside on this grid a side (15-85 % across)
+
+
+def rough_contrast(gray_f: np.ndarray, corners_px: np.ndarray) -> float:
+    """The contrast of the quadrilateral ``corners_px`` (px, clockwise) in ``gray_f`` before
+    any edge is measured: the median grey ``_ROUGH_OUT_PX`` outside its sides minus the median
+    inside (``RefineParams.pale_contrast_gray``). Medians, so that marks inside and clutter
+    beyond part of the sides leave it.
+
+    >>> img = np.full((100, 100), 200, np.float32); img[20:80, 20:80] = 170
+    >>> rough_contrast(img, np.array([[20.0, 20.0], [79.0, 20.0], [79.0, 79.0], [20.0, 79.0]]))
+    30.0
+    """
+    c = np.asarray(corners_px, dtype=np.float64)
+    s = np.linspace(0.1, 0.9, _ROUGH_PER_SIDE)[:, None]
+    outside = []
+    for j in range(4):
+        a, b = c[j], c[(j + 1) % 4]
+        t = (b - a) / np.linalg.norm(b - a)
+        outside.append(a + s * (b - a) + _ROUGH_OUT_PX * np.array([t[1], -t[0]]))  # outward of a clockwise quadrilateral (y down)
+    return float(np.median(sample(gray_f, np.vstack(outside))) - np.median(sample(gray_f, interior_grid(c, _ROUGH_GRID, 0.15, 0.85))))
+
+
 def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: RefineParams, ransac: bool = True) -> Refined:
     """Fit the 4 edge lines of ``gray_f`` (float32 grey image) from sub-pixel edge points,
     starting from approximate corners ``corners_px`` (distorted pixels, clockwise).
@@ -234,6 +273,8 @@ def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: Refine
     False when they are already within a pixel (the tracking pass)."""
     f = 0.5 * (camera.fx + camera.fy)
     xy = camera.normalize(corners_px)  # checks the corners are finite
+    if p.pale_min_contrast_gray is not None and p.pale_min_contrast_gray < p.min_contrast_gray and rough_contrast(gray_f, corners_px) < p.pale_contrast_gray:
+        p = dataclasses.replace(p, min_contrast_gray=p.pale_min_contrast_gray)
     normals = outward_normals(xy)
     offsets = normals[:, 0] * xy[:, 0] + normals[:, 1] * xy[:, 1]  # side j through corner j
     W, R = p.profile_halfwidth_px, p.centroid_halfwidth_px
