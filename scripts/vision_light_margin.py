@@ -7,14 +7,15 @@ with dark clutter nearby (issue 25's target: >= 95 % within 2 px), per split.
   0-999 and 2000-4999 (where the finder is tuned; 2000-4999 added on 2026-12-24, for more
   failures to learn from), validation seeds 1000-1999, 5000-7999, 8000-10999 and 11000-13999
   (reported, never tuned on; the last three added on 2026-12-24); from the second session of
-  2026-12-24 on, all of seeds 0-13999 are development (``--seen``: every one had been looked
-  at) and seeds 14000-16999 validation-5;
+  2026-12-24 on, all of seeds 0-16999 are development (``--seen``: every one had been looked
+  at; 14000-16999, validation-5, after that session's first change) and seeds 17000-19999
+  validation-6;
 - mire-2 (``--mire2``): the clutter frames (``eval.mire2.frame_class``) whose every side is
   clear at ``--near-px`` outside (``frame_class`` at that distance: a light band) while
   something as dark lies within 4 px: frames 1-250 development, 251-501 validation; corners
   against the dot reference ``tests/data/mire2_corners.json``.
 
-    PYTHONPATH=src python scripts/vision_light_margin.py [--split development|validation|validation-2|validation-3|validation-4|validation-5] [--first-development | --seen] [--mire2] [--near-px 2]
+    PYTHONPATH=src python scripts/vision_light_margin.py [--split development|validation|validation-2|validation-3|validation-4|validation-5|validation-6] [--first-development | --seen] [--mire2] [--near-px 2]
 """
 
 from __future__ import annotations
@@ -45,11 +46,13 @@ SPLITS = {
     "validation-3": tuple(range(8000, 11000)),
     "validation-4": tuple(range(11000, 14000)),
     # the second session of 2026-12-24 tuned on every seed above (all had been looked at: they
-    # are its development set, "seen") and reports on seeds 14000-16999, first run on its final
-    # code (docs/vision.md, "A dark background beyond the card")
+    # are its development set, "seen"); seeds 14000-16999 were first run on its first change
+    # (6f48adb), and so joined the development set for the second; seeds 17000-19999 were run
+    # once, on its final code (docs/vision.md, "A dark background beyond the card, pale targets")
     "validation-5": tuple(range(14000, 17000)),
+    "validation-6": tuple(range(17000, 20000)),
 }
-SEEN = range(0, 14000)  # --seen: the development set of the second session of 2026-12-24
+SEEN = range(0, 17000)  # --seen: the development set of the second session of 2026-12-24
 FIRST_DEVELOPMENT = range(0, 1000)  # the development split until 2026-12-23
 
 
@@ -88,7 +91,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--split", choices=tuple(SPLITS), help="only this split")
     ap.add_argument("--first-development", action="store_true", help="development: only seeds 0-999 (the split until 2026-12-23)")
-    ap.add_argument("--seen", action="store_true", help="development: all seeds 0-13999 (every split before validation-5), the other splits but validation-5 left out")
+    ap.add_argument("--seen", action="store_true", help="development: all seeds 0-16999 (every split before validation-6), the other splits but validation-6 left out")
     ap.add_argument("--no-synthetic", action="store_true", help="only mire-2 (with --mire2)")
     ap.add_argument("--mire2", action="store_true", help="also mire-2's frames of that description")
     ap.add_argument("--near-px", type=float, default=2.0, help="mire-2: the light band's width judged at this distance")
@@ -98,7 +101,7 @@ def main() -> None:
         raise SystemExit(str(PhotosMissing("the background photographs are missing: apt-get install visp-images-data")))
     splits = dict(SPLITS, development=FIRST_DEVELOPMENT) if a.first_development else SPLITS
     if a.seen:
-        splits = {"development": SEEN, "validation-5": SPLITS["validation-5"]}
+        splits = {"development": SEEN, "validation-6": SPLITS["validation-6"]}
     for name, seeds in splits.items():
         if a.no_synthetic or (a.split and name != a.split):
             continue
