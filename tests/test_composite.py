@@ -407,25 +407,13 @@ def test_a_dark_background_round_a_light_disc_is_no_cut_off_target():
     rule of any region (``IdentityParams.cut_off_convex=False``) it refused the frame as
     partly out of view (and the surround rule is off here: the disc's background lies beyond
     the card too)."""
-    img = composite(211, "clutter")
-    c = img.corners_px
-    assert light_margin_clutter(img)
-    assert np.all(c >= BORDER_MARGIN_PX) and np.all(c <= np.array([320, 240]) - 1 - BORDER_MARGIN_PX)
-    cam = nominal_camera(320, 240)
-    ex = extract(img.gray, cam)
-    assert ex.found, ex.reason
-    assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
-    before = extract(img.gray, cam, params=ExtractParams(cut_off_convex=False, cut_off_surround_share=None))
-    assert not before.found and before.rejection is not None and before.rejection.kind is Check.CUT_OFF, before.reason
+    _found_in_view_and_cut_off_without(211, ExtractParams(cut_off_convex=False, cut_off_surround_share=None))
 
 
-@pytest.mark.parametrize("seed", [864, 4030])
-def test_a_dark_background_beyond_the_card_is_no_cut_off_target(seed):
-    """Light-margin development seeds 864 and 4030: the target, wholly in view, lies on a
-    light card, and beyond the card a dark background, larger, as dark and convex, touches the
-    border. It lies outside the hull of the card round the target
-    (``identity.surround_share``), so it is no target cut off: the finder returns the target
-    within 2 px. Without the surround rule it refused the frame as partly out of view."""
+def _found_in_view_and_cut_off_without(seed: int, without: ExtractParams) -> None:
+    """The light-margin composite ``seed``'s target is wholly in view (corners
+    ``BORDER_MARGIN_PX`` inside), found within 2 px, and refused as cut off (``CUT_OFF``) with
+    the parameters ``without``."""
     img = composite(seed, "clutter")
     c = img.corners_px
     assert light_margin_clutter(img)
@@ -434,5 +422,16 @@ def test_a_dark_background_beyond_the_card_is_no_cut_off_target(seed):
     ex = extract(img.gray, cam)
     assert ex.found, ex.reason
     assert cyclic_corner_error(ex.corners_px, img.corners_px).max() <= 2.0
-    before = extract(img.gray, cam, params=ExtractParams(cut_off_surround_share=None))
+    before = extract(img.gray, cam, params=without)
     assert not before.found and before.rejection is not None and before.rejection.kind is Check.CUT_OFF, before.reason
+
+
+@needs_photos
+@pytest.mark.parametrize("seed", [864, 4030])
+def test_a_dark_background_beyond_the_card_is_no_cut_off_target(seed):
+    """Light-margin development seeds 864 and 4030: the target, wholly in view, lies on a
+    light card, and beyond the card a dark background, larger, as dark and convex, touches the
+    border. It lies outside the hull of the card round the target
+    (``identity.surround_share``), so it is no target cut off: the finder returns the target
+    within 2 px. Without the surround rule it refused the frame as partly out of view."""
+    _found_in_view_and_cut_off_without(seed, ExtractParams(cut_off_surround_share=None))
