@@ -432,6 +432,6 @@ def test_a_dark_background_beyond_the_card_is_no_cut_off_target(seed):
     """Light-margin development seeds 864 and 4030: the target, wholly in view, lies on a
     light card, and beyond the card a dark background, larger, as dark and convex, touches the
     border. It lies outside the hull of the card round the target
-    (``identity.surround_share``), so it is no target cut off: the finder returns the target
+    (``identity.surround_shares``), so it is no target cut off: the finder returns the target
     within 2 px. Without the surround rule it refused the frame as partly out of view."""
     _found_in_view_and_cut_off_without(seed, ExtractParams(cut_off_surround_share=None))

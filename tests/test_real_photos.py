@@ -97,8 +97,8 @@ def test_cut_region_beyond_the_light_card_round_the_quadrilateral_is_not_the_tar
     on_card = CutRegion(area_px=40 * 60, mean_gray=40.0, outline_px=_box(0, 80, 39, 139))
     beyond = CutRegion(area_px=150 * 200 + 2 * 10 * 150, mean_gray=30.0, outline_px=np.array([[150.0, 0], [299, 0], [299, 199], [0, 199], [0, 190], [150, 190], [150, 10], [0, 10], [0, 0]]))
     p = IdentityParams(partial_area_ratio=0.5)  # the cut target here is smaller than the quadrilateral
-    assert identity.surround_share(img, quad, 40.0, 200.0, on_card.outline_px) == pytest.approx(1.0)
-    assert identity.surround_share(img, quad, 40.0, 200.0, beyond.outline_px) < 0.05
+    on, off = identity.surround_shares(img, quad, 40.0, 200.0, [on_card.outline_px, beyond.outline_px])
+    assert on == pytest.approx(1.0) and off < 0.05
     why = check_cut_off(area, 40.0, 200.0, [on_card], p, img, quad)
     assert why is not None and why.kind is Check.CUT_OFF
     assert check_cut_off(area, 40.0, 200.0, [beyond], p, img, quad) is None

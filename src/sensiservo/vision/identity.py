@@ -44,7 +44,7 @@ __all__ = [
     "check_cut_off",
     "rank",
     "dark_share",
-    "surround_share",
+    "surround_shares",
     "frames_around",
     "label_shift",
 ]
@@ -93,7 +93,7 @@ class IdentityParams:
     # bounded by a light disc or curved shape is not (False: any region, the rule before
     # 2026-12-21)
     cut_off_convex: bool = True
-    # ... and only a region on the candidate's own light surround (``surround_share``): the
+    # ... and only a region on the candidate's own light surround (``surround_shares``): the
     # target cut off lies on the surface the candidate lies on, so that surface's light region
     # (the component round the candidate) wraps round it; a dark background beyond the light
     # card that holds the candidate lies outside that card's hull. A region counts when at
@@ -285,47 +285,61 @@ def frames_around(corners_px: list[np.ndarray], inside_gray: list[float], outsid
     return out
 
 
-def surround_share(
+_SURROUND_MAX_PX = 640  # ``surround_shares`` works on the image reduced to at most this (its longer side)
+
+
+def surround_shares(
     gray_f: np.ndarray,
     corners_px: np.ndarray,
     inside_gray: float,
     outside_gray: float,
-    outline_px: np.ndarray,
+    outlines_px: list[np.ndarray],
     ring_px: tuple[float, float] = IdentityParams.surround_ring_px,
-) -> float:
-    """The share of the region ``outline_px`` (a polygon, px) inside the convex hull of the
+) -> np.ndarray:
+    """The share of each region of ``outlines_px`` (polygons, px) inside the convex hull of the
     quadrilateral ``corners_px``'s light surround: the 4-connected component of pixels at least
     halfway from ``inside_gray`` to ``outside_gray`` that holds most of the light pixels
     ``ring_px`` outside its edges. 1 for a dark region on the surface round the quadrilateral,
-    small for one beyond the light card that holds it; 0 when the ring has no light pixel.
+    small for one beyond the light card that holds it; 0 when the ring has no light pixel. An
+    image larger than ``_SURROUND_MAX_PX`` is read k times smaller (area-averaged, the ring
+    too): the question is one of topology, and the components of a 2-megapixel image cost
+    ~0.2 s.
 
     >>> img = np.full((100, 100), 30, np.float32); img[10:90, 5:60] = 200  # a card on dark
     >>> img[30:60, 20:45] = 40  # the quadrilateral on the card
     >>> quad = np.array([[20.0, 30.0], [44.0, 30.0], [44.0, 59.0], [20.0, 59.0]])
     >>> beyond = np.array([[65.0, 0.0], [99.0, 0.0], [99.0, 99.0], [65.0, 99.0]])  # the dark right part
     >>> on_card = np.array([[5.0, 70.0], [30.0, 70.0], [30.0, 89.0], [5.0, 89.0]])
-    >>> round(surround_share(img, quad, 40.0, 200.0, beyond), 2), round(surround_share(img, quad, 40.0, 200.0, on_card), 2)
-    (0.0, 1.0)
+    >>> surround_shares(img, quad, 40.0, 200.0, [beyond, on_card]).round(2).tolist()
+    [0.0, 1.0]
     """
-    mid = 0.5 * (inside_gray + outside_gray)
-    light = (np.asarray(gray_f) >= mid).astype(np.uint8)
+    g = np.asarray(gray_f, dtype=np.float32)
+    h, w = g.shape
+    k = max(1, int(np.ceil(max(h, w) / _SURROUND_MAX_PX)))
+    if k > 1:
+        g = cv2.resize(g[: h // k * k, : w // k * k], (w // k, h // k), interpolation=cv2.INTER_AREA)
+    to_small = lambda pts: np.round((np.asarray(pts, dtype=np.float64) - 0.5 * (k - 1)) / k).astype(np.int32)  # small pixel i covers k i .. k i + k - 1
+    light = (g >= 0.5 * (inside_gray + outside_gray)).astype(np.uint8)
     _, labels = cv2.connectedComponents(light, connectivity=4)
     quad = np.zeros_like(light)
-    cv2.fillPoly(quad, [np.round(np.asarray(corners_px)).astype(np.int32)], 1)
-    r0, r1 = (int(round(r)) for r in ring_px)
+    cv2.fillPoly(quad, [to_small(corners_px)], 1)
+    r0 = int(round(ring_px[0] / k))
+    r1 = max(r0 + 1, int(round(ring_px[1] / k)))
     disc = lambda r: cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     ring = (cv2.dilate(quad, disc(r1)) > cv2.dilate(quad, disc(r0))) & (light > 0)
     if not ring.any():
-        return 0.0
-    own = np.bincount(labels[ring]).argmax()
-    ys, xs = np.nonzero(labels == own)
-    hull = cv2.convexHull(np.stack([xs, ys], axis=1).astype(np.int32))
-    inside = np.zeros_like(light)
-    cv2.fillPoly(inside, [hull], 1)
-    region = np.zeros_like(light)
-    cv2.fillPoly(region, [np.round(np.asarray(outline_px)).astype(np.int32)], 1)
-    n = int(region.sum())
-    return float((inside & region).sum() / n) if n else 0.0
+        return np.zeros(len(outlines_px))
+    own = (labels == np.bincount(labels[ring]).argmax()).astype(np.uint8)
+    contours, _ = cv2.findContours(own, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)  # the hull needs only the outer boundary
+    hull = np.zeros_like(light)
+    cv2.fillPoly(hull, [cv2.convexHull(np.vstack(contours))], 1)
+    shares = []
+    for outline in outlines_px:
+        region = np.zeros_like(light)
+        cv2.fillPoly(region, [to_small(outline)], 1)
+        n = int(region.sum())
+        shares.append(float((hull & region).sum() / n) if n else 0.0)
+    return np.asarray(shares)
 
 
 def check_cut_off(
@@ -341,7 +355,7 @@ def check_cut_off(
     ``outside_gray`` outside) is probably not the target when a dark region cut by the image
     border is larger (``partial_area_ratio``) and about as dark (``partial_dark_frac``) and,
     given the image ``gray_f`` and the quadrilateral's ``corners_px``, lies on its light
-    surround (``cut_off_surround_share``, :func:`surround_share`): the rejection's value is
+    surround (``cut_off_surround_share``, :func:`surround_shares`): the rejection's value is
     that region's area / the quadrilateral's. None if there is none (or the rule is off)."""
     if p.partial_dark_frac is None:
         return None
@@ -349,7 +363,10 @@ def check_cut_off(
     bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and abs(q.mean_gray - inside_gray) <= tol and (q.convex or not p.cut_off_convex)]
     if bigger and p.cut_off_surround_share is not None and gray_f is not None and corners_px is not None:
         # (only when a region passed the cheap tests: the surround's components cost ~1 ms)
-        bigger = [q for q in bigger if q.outline_px is None or surround_share(gray_f, corners_px, inside_gray, outside_gray, q.outline_px, p.surround_ring_px) >= p.cut_off_surround_share]
+        known = [i for i, q in enumerate(bigger) if q.outline_px is not None]
+        shares = surround_shares(gray_f, corners_px, inside_gray, outside_gray, [bigger[i].outline_px for i in known], p.surround_ring_px)
+        off = {i for i, sh in zip(known, shares) if sh < p.cut_off_surround_share}
+        bigger = [q for i, q in enumerate(bigger) if i not in off]
     if not bigger:
         return None
     msg = (
