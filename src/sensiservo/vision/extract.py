@@ -106,7 +106,8 @@ class PassParams:
     # first look's is 20 grey) this (None: the first look's): a pale target's step of 25-50
     # grey, blurred and shaded, leaves its profiles' local contrast near 20, so that a side
     # falls short of support (2026-12-24, second session: chosen on the light-margin
-    # development seeds 0-13999, docs/vision.md, "Pale targets in the second look")
+    # development seeds 0-13999; docs/vision.md, "A dark background beyond the card, pale
+    # targets in the second look")
     thin_gap_pale_contrast_gray: float | None = 14.0
 
     def __post_init__(self) -> None:

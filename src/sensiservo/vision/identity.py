@@ -362,7 +362,8 @@ def check_cut_off(
     tol = p.partial_dark_frac * (outside_gray - inside_gray)
     bigger = [q for q in cut_regions if q.area_px > p.partial_area_ratio * area_px and abs(q.mean_gray - inside_gray) <= tol and (q.convex or not p.cut_off_convex)]
     if bigger and p.cut_off_surround_share is not None and gray_f is not None and corners_px is not None:
-        # (only when a region passed the cheap tests: the surround's components cost ~1 ms)
+        # (only when a region passed the cheap tests: the surround costs ~1 ms at 320 x 240,
+        # ~8 ms at 1626 x 1238, reduced)
         known = [i for i, q in enumerate(bigger) if q.outline_px is not None]
         shares = surround_shares(gray_f, corners_px, inside_gray, outside_gray, [bigger[i].outline_px for i in known], p.surround_ring_px)
         off = {i for i, sh in zip(known, shares) if sh < p.cut_off_surround_share}
