@@ -23,8 +23,8 @@ import cv2
 import numpy as np
 
 from .camera import Camera
-from .gray import noise_sigma
-from .quad import clockwise, convex_cw, is_convex_cw, poly_areas
+from .gray import noise_sigma, reduced
+from .quad import clockwise, convex_cw, is_convex_cw, poly_areas, side_points
 
 __all__ = ["DetectParams", "Candidate", "CutRegion", "Detection", "detect"]
 
@@ -155,10 +155,7 @@ def detect(gray: np.ndarray, camera: Camera, p: DetectParams) -> Detection:
     the candidates are approximate corners, refined at full resolution), with the pixel
     thresholds scaled to match."""
     h, w = gray.shape
-    k = max(1, int(np.ceil(max(h, w) / p.max_detect_px))) if p.max_detect_px else 1
-    # k x k blocks exactly (the last < k rows/columns left out), so working pixel i is the mean
-    # of input pixels k i .. k i + k - 1
-    work = cv2.resize(gray[: h // k * k, : w // k * k], (w // k, h // k), interpolation=cv2.INTER_AREA) if k > 1 else gray
+    work, k = reduced(gray, p.max_detect_px)
     blurred = cv2.GaussianBlur(work, (0, 0), p.pre_blur_px) if p.pre_blur_px > 0 else work
     noise = noise_sigma(work)
     if p.segments == "lsd":
@@ -210,13 +207,7 @@ def _evidence(img: np.ndarray, corners_px: np.ndarray, d_px: float, min_step: fl
         c = (c - 0.5 * (scale - 1)) / scale
     if len(c) == 0:
         return np.zeros(0)
-    a, b = c, np.roll(c, -1, axis=1)
-    t = b - a
-    t /= np.maximum(np.linalg.norm(t, axis=-1, keepdims=True), 1e-6)
-    out = np.stack([t[..., 1], -t[..., 0]], axis=-1)  # outward for a clockwise quad (y down)
-    s = np.linspace(0.1, 0.9, n, dtype=np.float32)[:, None]
-    pts = a[:, :, None, :] + s * (b - a)[:, :, None, :]  # (Q, 4, n, 2)
-    xy = np.stack([pts + d_px * out[:, :, None, :], pts - d_px * out[:, :, None, :]])  # outside, inside
+    xy = np.stack([side_points(c, n, d_px), side_points(c, n, -d_px)])  # outside, inside: (2, Q, 4, n, 2)
     flat = xy.reshape(1, -1, 2)
     # cv2.remap takes at most 32767 columns: rows of that length
     m = flat.shape[1]

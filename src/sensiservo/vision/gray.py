@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["to_gray", "noise_sigma", "sample"]
+__all__ = ["to_gray", "noise_sigma", "sample", "reduced"]
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
@@ -60,3 +60,20 @@ def sample(gray_f: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """
     xy = np.asarray(pts, dtype=np.float32).reshape(1, -1, 2)
     return cv2.remap(gray_f, xy[..., 0], xy[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
+
+
+def reduced(img: np.ndarray, max_px: int | None) -> tuple[np.ndarray, int]:
+    """``img`` ``k`` times smaller and ``k``, the least integer that brings its longer side
+    within ``max_px`` (1 and ``img`` itself when it is within, or ``max_px`` is None): the mean
+    of k x k blocks exactly (the last < k rows / columns left out), so that reduced pixel i
+    covers pixels k i .. k i + k - 1 (centre k i + (k - 1) / 2).
+
+    >>> small, k = reduced(np.arange(36, dtype=np.float32).reshape(6, 6), 3)
+    >>> k, small.tolist()
+    (2, [[3.5, 5.5, 7.5], [15.5, 17.5, 19.5], [27.5, 29.5, 31.5]])
+    """
+    h, w = img.shape[:2]
+    k = max(1, int(np.ceil(max(h, w) / max_px))) if max_px else 1
+    if k == 1:
+        return img, 1
+    return cv2.resize(img[: h // k * k, : w // k * k], (w // k, h // k), interpolation=cv2.INTER_AREA), k

@@ -29,7 +29,7 @@ import numpy as np
 from ..features import FeatureSet
 from .camera import Camera
 from .detect import CutRegion
-from .gray import sample
+from .gray import reduced, sample
 from .quad import interior_grid, poly_area
 from .rejection import Check, Rejection
 
@@ -313,11 +313,7 @@ def surround_shares(
     >>> surround_shares(img, quad, 40.0, 200.0, [beyond, on_card]).round(2).tolist()
     [0.0, 1.0]
     """
-    g = np.asarray(gray_f, dtype=np.float32)
-    h, w = g.shape
-    k = max(1, int(np.ceil(max(h, w) / _SURROUND_MAX_PX)))
-    if k > 1:
-        g = cv2.resize(g[: h // k * k, : w // k * k], (w // k, h // k), interpolation=cv2.INTER_AREA)
+    g, k = reduced(np.asarray(gray_f, dtype=np.float32), _SURROUND_MAX_PX)
     to_small = lambda pts: np.round((np.asarray(pts, dtype=np.float64) - 0.5 * (k - 1)) / k).astype(np.int32)  # small pixel i covers k i .. k i + k - 1
     light = (g >= 0.5 * (inside_gray + outside_gray)).astype(np.uint8)
     _, labels = cv2.connectedComponents(light, connectivity=4)

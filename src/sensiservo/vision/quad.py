@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-__all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "outward_normals", "interior_grid"]
+__all__ = ["poly_area", "poly_areas", "is_convex_cw", "convex_cw", "clockwise", "outward_normals", "interior_grid", "side_points"]
 
 
 # Scalar Python on the corners: for 4 points it is ~20x faster than the same formulas as
@@ -112,3 +112,21 @@ def interior_grid(c: np.ndarray, n: int, lo: float = 0.1, hi: float = 0.9) -> np
     U, V = np.meshgrid(np.linspace(lo, hi, n), np.linspace(lo, hi, n))
     U, V = U.ravel()[:, None], V.ravel()[:, None]
     return (1 - U) * (1 - V) * c[0] + U * (1 - V) * c[1] + U * V * c[2] + (1 - U) * V * c[3]
+
+
+def side_points(c: np.ndarray, n: int, offset: float = 0.0, lo: float = 0.1, hi: float = 0.9) -> np.ndarray:
+    """``n`` points ``lo``-``hi`` of the way along each side ``j -> j + 1`` of the
+    quadrilaterals ``c`` ``(..., 4, 2)``, clockwise in the image (y down), moved ``offset`` px
+    along the side's outward normal (inward when negative): ``(..., 4, n, 2)``, in ``c``'s dtype.
+
+    >>> sq = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    >>> side_points(sq, 2, 1.0, 0.2, 0.8)[:2].tolist()  # the top side 1 px above, the right one 1 px right
+    [[[2.0, -1.0], [8.0, -1.0]], [[11.0, 2.0], [11.0, 8.0]]]
+    """
+    a = np.asarray(c)
+    b = np.roll(a, -1, axis=-2)
+    t = b - a
+    t /= np.maximum(np.linalg.norm(t, axis=-1, keepdims=True), 1e-6)
+    out = np.stack([t[..., 1], -t[..., 0]], axis=-1)  # outward for a clockwise quadrilateral (y down)
+    s = np.linspace(lo, hi, n, dtype=a.dtype)[:, None]
+    return a[..., None, :] + s * (b - a)[..., None, :] + offset * out[..., None, :]

@@ -26,7 +26,7 @@ import numpy as np
 from . import kernels
 from .camera import _UNDISTORT_CRITERIA, Camera
 from .gray import sample
-from .quad import clockwise, interior_grid, is_convex_cw, outward_normals, poly_area
+from .quad import clockwise, interior_grid, is_convex_cw, outward_normals, poly_area, side_points
 from .rejection import Check, Rejection
 
 __all__ = [
@@ -256,13 +256,8 @@ def rough_contrast(gray_f: np.ndarray, corners_px: np.ndarray) -> float:
     30.0
     """
     c = np.asarray(corners_px, dtype=np.float64)
-    s = np.linspace(0.1, 0.9, _ROUGH_PER_SIDE)[:, None]
-    outside = []
-    for j in range(4):
-        a, b = c[j], c[(j + 1) % 4]
-        t = (b - a) / np.linalg.norm(b - a)
-        outside.append(a + s * (b - a) + _ROUGH_OUT_PX * np.array([t[1], -t[0]]))  # outward of a clockwise quadrilateral (y down)
-    return float(np.median(sample(gray_f, np.vstack(outside))) - np.median(sample(gray_f, interior_grid(c, _ROUGH_GRID, 0.15, 0.85))))
+    outside = side_points(c, _ROUGH_PER_SIDE, _ROUGH_OUT_PX).reshape(-1, 2)
+    return float(np.median(sample(gray_f, outside)) - np.median(sample(gray_f, interior_grid(c, _ROUGH_GRID, 0.15, 0.85))))
 
 
 def refine(gray_f: np.ndarray, camera: Camera, corners_px: np.ndarray, p: RefineParams, ransac: bool = True) -> Refined:
